@@ -44,7 +44,7 @@ def _slung_ctrl(params):
 @pytest.mark.parametrize("lag", [0.0, 0.08])
 def test_rk4_matches_solve_ivp_for_every_model(lag):
     t_end, dt, sub = 2.0, 0.01, 10
-    n = int(round(t_end / dt))
+    n = round(t_end / dt)
     cases = [
         (M.pendulum_rhs, np.array([2.5, -0.3]), _pendulum_ctrl, M.PendulumParams(1.3, 4.0)),
         (M.driver_load_rhs, np.array([0.4, 0.1, 0.0, 0.2]), _driver_ctrl, M.DriverLoadParams()),
@@ -59,7 +59,7 @@ def test_rk4_matches_solve_ivp_for_every_model(lag):
         None if lag == 0 else np.array([0.0, 0.0, -(sp.M_kg + sp.m_kg) * sp.g_m_s2]),
     )[0]
     cases.append((M.slung_load_rhs, x3, _slung_ctrl(sp), sp))
-    cases.append((M.slung_load_accel_rhs, x3 if lag else x3, lambda x: 0.2 * np.tanh(x[:, 6:9]), sp))
+    cases.append((M.slung_load_accel_rhs, x3, lambda x: 0.2 * np.tanh(x[:, 6:9]), sp))
     for rhs, x0, ctrl, params in cases:
         traj = M.simulate(rhs, x0[None, :], ctrl, dt, n, params, substeps=sub)
         ref = _ref(rhs, x0, ctrl, params, t_end)
