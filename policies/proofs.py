@@ -41,9 +41,21 @@ HORIZON_TAU: float = 20.0
 
 
 def pendulum_policy(z: Array) -> Array:
-    """An arbitrary nonlinear static policy in normalized units, saturated at 3 (normalized)."""
-    u = -4.0 * np.tanh(1.5 * np.sin(z[:, 0]) + 0.8 * z[:, 1]) + 0.5 * np.sin(2.0 * z[:, 0]) * z[:, 1]
-    return np.clip(u, -3.0, 3.0)
+    """An arbitrary nonlinear static policy in normalized units: energy pumping, then balance.
+
+    At the nominal point (m = 1 kg, l = g) the normalized torque is in N m and
+    the normalized dynamics read ``dz2/dtau = sin z1 + u_nd / g^2``; with the
+    energy ``H = z2^2/2 + cos z1`` (1 upright), ``dH/dtau = z2 u_nd / g^2``, so
+    ``u_nd ~ (1 - H) z2`` pumps energy in. Near upright a saturated linear
+    feedback balances. Saturated at 30 (the training limit), in normalized units.
+    """
+    g2 = 9.81**2
+    th = (z[:, 0] + np.pi) % (2.0 * np.pi) - np.pi
+    energy = 0.5 * z[:, 1] ** 2 + np.cos(th)
+    pump = 200.0 * (1.0 - energy) * z[:, 1]
+    balance = -g2 * (2.2 * th + 1.6 * z[:, 1])
+    u = np.where(np.abs(th) < 0.35, balance, pump)
+    return np.clip(u, -30.0, 30.0)
 
 
 def driver_load_policy(z: Array) -> Array:
@@ -76,11 +88,16 @@ class Comparison:
     """(T, n) normalized states of the other loop."""
     t_other_s: Array
     """(T,) physical time of the other loop."""
+    angle_columns: tuple[int, ...] = ()
+    """Columns that are angles: their differences are wrapped to [-pi, pi)."""
 
     @property
     def residual(self) -> float:
         """Largest absolute difference of any normalized state over the horizon."""
-        return float(np.max(np.abs(self.z_nominal - self.z_other)))
+        d = self.z_nominal - self.z_other
+        for k in self.angle_columns:
+            d[:, k] = wrap_angle(d[:, k])
+        return float(np.max(np.abs(d)))
 
 
 def _steps() -> int:
@@ -134,7 +151,7 @@ def pendulum_loop(
     z_nom = nom.x[:, 0].copy()
     z_other[:, 0] = wrap_angle(z_other[:, 0])
     z_nom[:, 0] = wrap_angle(z_nom[:, 0])
-    return Comparison(nom.t_s, z_nom, z_other, t_other)
+    return Comparison(nom.t_s, z_nom, z_other, t_other, angle_columns=(0,))
 
 
 def _zoh_on_grid(

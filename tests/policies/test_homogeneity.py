@@ -79,7 +79,7 @@ def test_discrete_policy_matches_only_with_scaled_sample_period(l):
     scaled = PendulumHomogeneity(0.7, l).sample_period_s(P.DT_TAU)
     assert scaled == pytest.approx(P.DT_TAU * math.sqrt(l / 9.81))
     assert P.pendulum_loop(0.7, l, zoh_period_s=scaled).residual < EXACT
-    assert P.pendulum_loop(0.7, l, zoh_period_s=0.05).residual > 1e-4
+    assert P.pendulum_loop(0.7, l, zoh_period_s=0.05).residual > 1e-2
 
 
 def test_ts_itae_is_the_same_for_all_parameters():

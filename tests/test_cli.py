@@ -1,0 +1,33 @@
+"""The console scripts exist, answer --help, and the demonstration runs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+@pytest.mark.parametrize("script", ["policies", "companion", "sitl-mock"])
+def test_console_script_help(script):
+    exe = shutil.which(script, path=str(Path(sys.executable).parent))
+    assert exe is not None, f"{script} is not installed next to {sys.executable}"
+    res = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert "usage" in res.stdout.lower()
+
+
+def test_demo_writes_residuals_and_figure(tmp_path):
+    from policies.cli import main
+
+    out_json, out_png = tmp_path / "h.json", tmp_path / "h.png"
+    assert main(["demo", "--json", str(out_json), "--plot", str(out_png)]) == 0
+    data = json.loads(out_json.read_text())
+    assert data["surprises"] == 0
+    exact = [r["residual"] for r in data["rows"] if r["expected"] == "exact"]
+    broken = [r["residual"] for r in data["rows"] if r["expected"] == "breaks"]
+    assert max(exact) < 1e-9 and min(broken) > 1e-3
+    assert out_png.stat().st_size > 10_000
