@@ -1,0 +1,1 @@
+"""Flight campaigns: trial definitions (YAML), the campaign runner, metrics and reports."""
