@@ -17,7 +17,6 @@ offline evaluation).
 
 from __future__ import annotations
 
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +29,7 @@ __all__ = ["ManifestError", "Policy", "PolicyManifest", "load_policy", "zoo_dir"
 
 def zoo_dir() -> Path:
     """The directory of the shipped artifacts (``policies/zoo``)."""
-    return Path(str(resources.files("policies") / "zoo"))
+    return Path(__file__).resolve().parent / "zoo"
 
 
 class Policy:
