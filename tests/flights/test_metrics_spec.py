@@ -114,3 +114,18 @@ def test_missing_required_and_bad_files(tmp_path):
         load_campaign(tmp_path / "b.yaml")
     with pytest.raises(SpecError, match="expected a mapping"):
         parse_campaign([1, 2])
+
+
+def test_shipped_campaign_files_load():
+    from pathlib import Path
+
+    files = sorted((Path(__file__).parents[2] / "flights").glob("*.yaml"))
+    assert len(files) >= 6
+    specs = {load_campaign(f).name: load_campaign(f) for f in files}
+    paper = specs["paper_first_swing"]
+    assert paper.trials == 25 and paper.cables_m == (0.5, 0.75, 1.0)
+    assert paper.load_masses_kg == (0.062,) and paper.mocap_noise_m == 0.0005
+    assert min(specs["cable_sweep"].cables_m) == 0.3 and max(specs["cable_sweep"].cables_m) == 2.0
+    assert specs["load_mass"].load_masses_kg == (0.03, 0.062, 0.15, 0.3)
+    assert specs["baseline_plain"].policy == "slung_load_plain"
+    assert specs["baseline_dr"].policy == "slung_load_dr"

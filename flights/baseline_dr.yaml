@@ -1,0 +1,20 @@
+# Baseline: the paper's trials flown by the domain-randomised policy.
+schema_version: 1
+name: baseline_dr
+description: Domain-randomised policy (l ~ U[0.3, 1.0] m in training) on the paper's trials.
+policy: slung_load_dr
+setpoint_mode: trajectory
+vehicle: qdrone
+drone_mass_kg: 0.85
+load_masses_kg: [0.062]
+cables_m: [0.5, 0.75, 1.0]
+trials: 25
+seed: 2024
+target:
+  swing_angle_deg: 45.0
+  step_nd: 1.5
+  tolerance_m: 0.05
+altitude_m: 1.5
+mocap_noise_m: 0.0005
+attitude_lag_s: 0.05
+attitude_delay_s: 0.01
