@@ -1,0 +1,495 @@
+"""Quadrotor with a slung load on a cable that can go slack: the mock's own physics.
+
+Written independently of ``policies.models`` (the tests compare the two).
+
+Model
+-----
+* **Drone**: a point mass ``M`` (NED, gravity ``+g e_z``) pushed by the
+  collective thrust along its body ``-z`` axis, linear + quadratic drag on the
+  air-relative velocity, optional wind. Its attitude follows the commanded one
+  (an :class:`AttitudeCommand` with a normalized thrust) through a transport
+  delay (``drone.attitude_delay_s``, rounded up to whole sub-steps) and a
+  first-order lag (``attitude_time_constant_s``, stepped exactly as a slerp by
+  ``1 - exp(-h / tau)``); the collective thrust has its own first-order lag.
+  The commanded tilt is clipped to ``drone.max_tilt_deg`` and the thrust to
+  ``[0, thrust_to_weight * M g]``.
+* **Cable**: inextensible and unilateral, modelled as a constraint with slack
+  detection (the choice of ArduPilot's SIM_SLUP is a stiff ramp over 10 cm;
+  a constraint needs no stiff spring, so RK4 runs at the frame rate). At the
+  start of every sub-step the cable is *taut* if the load is at the cable's
+  length, not moving inwards and the constraint tension is positive; then the
+  tension is the one that keeps ``|p_l - p_d| = l`` (for ``l' = 0``)::
+
+      T = mu_r ( n.(F_l/m - F_d/M) + (|v_rel|^2 - l'^2) / l ),  mu_r = M m / (M + m)
+
+  acting as ``+T n`` on the drone and ``-T n`` on the load (``n`` from drone to
+  load). Otherwise the cable is *slack* (``T = 0``) and the load flies freely;
+  when it reaches the full length moving outwards, an impulse removes the
+  relative radial velocity (times ``1 + load.cable_restitution``), conserving
+  momentum: the slack-to-taut snap. After each taut sub-step positions and
+  velocities are projected back onto the constraint (mass-weighted), which
+  removes RK4's drift. With a taut cable, no drag and the drone's altitude
+  held, the planar motion is the driver-load of ``eq:qq1``/``eq:qq2``.
+* **Ground** at ``z = 0`` (NED): a drone pressed against it is *landed*
+  (position fixed, velocity zero, so it cannot slide or sink); a load on the
+  ground cannot go below it and its horizontal speed decays at
+  ``physics.ground_friction_1_s``.
+* **Cable-length change** (:meth:`SlungLoadPhysics.set_cable_length`): a
+  longer cable pays out at once (the load falls slack, then snaps taut); a
+  shorter one reels in at ``load.cable_reel_rate_m_s`` through the same
+  constraint with ``l' < 0``.
+
+Integration: classical RK4 on drone and load positions and velocities with
+the thrust vector held over a sub-step; ``step(dt)`` uses
+``ceil(dt / physics.max_substep_s)`` equal sub-steps. All randomness (wind
+gusts) comes from the injected ``numpy.random.Generator``. The inner loop is
+written on Python floats: numpy calls on 3-vectors would cost more than the
+arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from sitl_mock.geometry import (
+    IDENTITY_Q,
+    Quat,
+    Vec3,
+    as_quat,
+    body_rates_from_quats,
+    q_body_z_ned,
+    q_from_euler,
+    q_limit_tilt,
+    q_slerp,
+)
+from sitl_mock.vehicle_config import VehicleConfig
+
+Array = NDArray[np.float64]
+
+_R_TOL_M = 1e-6
+"""Distance below the cable length still counted as at full length."""
+_VR_TOL_M_S = 1e-3
+"""Inward radial speed above which a load at full length is leaving it (slack)."""
+_GROUND_TOL_M = 1e-9
+_TENSION_TOL = 1e-9
+"""Tension below this fraction of the load's weight counts as none (round-off in free fall)."""
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeCommand:
+    """Attitude setpoint: ``q_wxyz`` (4,) body FRD -> NED (normalized on creation), thrust 0..1.
+
+    ``thrust_nd`` is the collective thrust as a fraction of the maximum thrust
+    (SET_ATTITUDE_TARGET's thrust field); the physics clips it to [0, 1].
+    Raises ValueError on a non-finite or zero quaternion or a non-finite thrust.
+    """
+
+    q_wxyz: Array
+    thrust_nd: float
+
+    def __post_init__(self) -> None:
+        q = as_quat(self.q_wxyz)
+        thrust = float(self.thrust_nd)
+        if not math.isfinite(thrust):
+            raise ValueError(f"thrust_nd must be finite, got {self.thrust_nd!r}")
+        object.__setattr__(self, "q_wxyz", np.array(q))
+        object.__setattr__(self, "thrust_nd", thrust)
+
+    @staticmethod
+    def level(thrust_nd: float = 0.0, yaw_rad: float = 0.0) -> AttitudeCommand:
+        """Level attitude at heading ``yaw_rad`` with the given thrust."""
+        return AttitudeCommand(np.array(q_from_euler(0.0, 0.0, yaw_rad)), thrust_nd)
+
+
+@dataclass(frozen=True, slots=True)
+class PhysicsState:
+    """Snapshot of the simulated vehicle at ``t_s``; arrays are (3,) NED or (4,) wxyz.
+
+    ``drone_rates_rad_s`` are body FRD rates (mean over the last step),
+    ``thrust_n`` the collective thrust produced, ``landed`` True when the drone
+    rests on the ground, ``cable_taut`` True when the cable carries tension.
+    """
+
+    t_s: float
+    drone_pos_ned_m: Array
+    drone_vel_ned_m_s: Array
+    drone_q_wxyz: Array
+    drone_rates_rad_s: Array
+    load_pos_ned_m: Array
+    load_vel_ned_m_s: Array
+    cable_taut: bool
+    thrust_n: float
+    landed: bool
+    cable_length_m: float = 0.0
+    cable_tension_n: float = 0.0
+    drone_acc_ned_m_s2: Array = field(default_factory=lambda: np.zeros(3))
+    wind_ned_m_s: Array = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def cable_vector_ned_m(self) -> Array:
+        """Load position relative to the drone."""
+        return self.load_pos_ned_m - self.drone_pos_ned_m
+
+
+def hover_state(cfg: VehicleConfig, pos_ned_m: Vec3 | Array, yaw_rad: float = 0.0) -> PhysicsState:
+    """The drone hovering at ``pos_ned_m`` with the load hanging still ``l`` below it."""
+    p = tuple(float(v) for v in np.asarray(pos_ned_m, dtype=np.float64).reshape(3))
+    l = cfg.load.cable_length_m
+    return PhysicsState(
+        t_s=0.0,
+        drone_pos_ned_m=np.array(p),
+        drone_vel_ned_m_s=np.zeros(3),
+        drone_q_wxyz=np.array(q_from_euler(0.0, 0.0, yaw_rad)),
+        drone_rates_rad_s=np.zeros(3),
+        load_pos_ned_m=np.array((p[0], p[1], p[2] + l)),
+        load_vel_ned_m_s=np.zeros(3),
+        cable_taut=True,
+        thrust_n=(cfg.drone.mass_kg + cfg.load.mass_kg) * cfg.physics.gravity_m_s2,
+        landed=False,
+        cable_length_m=l,
+        cable_tension_n=cfg.load.mass_kg * cfg.physics.gravity_m_s2,
+    )
+
+
+def ground_state(cfg: VehicleConfig, pos_ned_m: Vec3 | Array = (0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> PhysicsState:
+    """The drone landed at ``pos_ned_m`` (z = 0) with the load on the ground under it."""
+    p = np.asarray(pos_ned_m, dtype=np.float64).reshape(3).copy()
+    p[2] = 0.0
+    return PhysicsState(
+        t_s=0.0,
+        drone_pos_ned_m=p,
+        drone_vel_ned_m_s=np.zeros(3),
+        drone_q_wxyz=np.array(q_from_euler(0.0, 0.0, yaw_rad)),
+        drone_rates_rad_s=np.zeros(3),
+        load_pos_ned_m=p.copy(),
+        load_vel_ned_m_s=np.zeros(3),
+        cable_taut=False,
+        thrust_n=0.0,
+        landed=True,
+        cable_length_m=cfg.load.cable_length_m,
+    )
+
+
+def initial_state(cfg: VehicleConfig) -> PhysicsState:
+    """The start state the vehicle file asks for (``physics.initial_*``)."""
+    ph = cfg.physics
+    if ph.initial_load_hanging:
+        return hover_state(cfg, ph.initial_drone_pos_ned_m, ph.initial_yaw_rad)
+    return ground_state(cfg, ph.initial_drone_pos_ned_m, ph.initial_yaw_rad)
+
+
+class SlungLoadPhysics:
+    """The simulated drone and load; advance with :meth:`step` (see the module docstring)."""
+
+    def __init__(
+        self,
+        cfg: VehicleConfig,
+        rng: np.random.Generator,
+        initial: PhysicsState | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self._rng = rng
+        d, ld, ph = cfg.drone, cfg.load, cfg.physics
+        self._M = d.mass_kg
+        self._m = ld.mass_kg
+        self._g = ph.gravity_m_s2
+        self._max_thrust_n = cfg.max_thrust_n
+        self._max_tilt_rad = math.radians(d.max_tilt_deg)
+        self._kl_d = d.drag_linear_n_s_m
+        self._kq_d = d.drag_quadratic_n_s2_m2
+        self._kq_l = ld.drag_quadratic_n_s2_m2
+        self._restitution = ld.cable_restitution
+        self._reel_rate = ld.cable_reel_rate_m_s
+        self._drone_held = False
+        self._tension_min = _TENSION_TOL * self._m * self._g
+        self._gust: list[float] = [0.0, 0.0, 0.0]
+        self.reset(initial if initial is not None else initial_state(cfg))
+
+    # ------------------------------------------------------------------ control surface
+
+    def reset(self, state: PhysicsState) -> None:
+        """Put the vehicle in ``state`` (commands in flight are forgotten)."""
+        self._t = float(state.t_s)
+        self._pd = [float(v) for v in state.drone_pos_ned_m]
+        self._vd = [float(v) for v in state.drone_vel_ned_m_s]
+        self._pl = [float(v) for v in state.load_pos_ned_m]
+        self._vl = [float(v) for v in state.load_vel_ned_m_s]
+        self._q: Quat = as_quat(state.drone_q_wxyz)
+        self._thrust_n = float(state.thrust_n)
+        self._l = float(state.cable_length_m) if state.cable_length_m > 0 else self.cfg.load.cable_length_m
+        self._l_target = self._l
+        self._queue: deque[tuple[float, Quat, float]] = deque()
+        self._applied: tuple[Quat, float] = (self._q, self._thrust_n)
+        self._taut = bool(state.cable_taut)
+        self._landed = bool(state.landed)
+        self._tension_n = float(state.cable_tension_n)
+        self._acc_d: Vec3 = (0.0, 0.0, 0.0)
+        self._state = state
+
+    @property
+    def state(self) -> PhysicsState:
+        """The latest snapshot."""
+        return self._state
+
+    @property
+    def cable_length_m(self) -> float:
+        """The cable's current length (moves towards the target while reeling in)."""
+        return self._l
+
+    def set_cable_length(self, l_m: float) -> None:
+        """Change the cable length in flight (a fault): longer at once, shorter by reeling in."""
+        l_m = float(l_m)
+        if not (math.isfinite(l_m) and 0.01 <= l_m <= 50.0):
+            raise ValueError(f"cable length must be finite and in [0.01, 50] m, got {l_m!r}")
+        self._l_target = l_m
+        if l_m >= self._l:
+            self._l = l_m
+
+    def set_drone_held(self, held: bool) -> None:
+        """Clamp the drone in place (a test gantry): only the load moves."""
+        self._drone_held = bool(held)
+
+    # ------------------------------------------------------------------ stepping
+
+    def step(self, dt_s: float, cmd: AttitudeCommand) -> PhysicsState:
+        """Advance by ``dt_s`` seconds under ``cmd`` (applied after the transport delay)."""
+        if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
+            raise ValueError(f"dt_s must be finite and in (0, 1] s, got {dt_s!r}")
+        qw, qx, qy, qz = cmd.q_wxyz.tolist()
+        q_cmd = q_limit_tilt((qw, qx, qy, qz), self._max_tilt_rad)
+        thrust_cmd = min(max(cmd.thrust_nd, 0.0), 1.0) * self._max_thrust_n
+        self._queue.append((self._t + self.cfg.drone.attitude_delay_s, q_cmd, thrust_cmd))
+
+        n_sub = max(1, math.ceil(dt_s / self.cfg.physics.max_substep_s - 1e-9))
+        h = dt_s / n_sub
+        tau_att = self.cfg.drone.attitude_time_constant_s
+        tau_thr = self.cfg.drone.thrust_time_constant_s
+        a_att = 1.0 - math.exp(-h / tau_att) if tau_att > 0.0 else 1.0
+        a_thr = 1.0 - math.exp(-h / tau_thr) if tau_thr > 0.0 else 1.0
+        wind = self._wind_step(dt_s)
+        q_start = self._q
+        v_start = tuple(self._vd)
+        for _ in range(n_sub):
+            queue = self._queue
+            while queue and queue[0][0] <= self._t + 1e-9:
+                _, qa, ta = queue.popleft()
+                self._applied = (qa, ta)
+            q_target, thrust_target = self._applied
+            self._q = q_slerp(self._q, q_target, a_att) if a_att < 1.0 else q_target
+            self._thrust_n += a_thr * (thrust_target - self._thrust_n)
+            bz = q_body_z_ned(self._q)
+            f = (-self._thrust_n * bz[0], -self._thrust_n * bz[1], -self._thrust_n * bz[2])
+            self._substep(h, f, wind)
+            self._t += h
+        rates = body_rates_from_quats(q_start, self._q, dt_s)
+        vd = self._vd
+        self._acc_d = ((vd[0] - v_start[0]) / dt_s, (vd[1] - v_start[1]) / dt_s, (vd[2] - v_start[2]) / dt_s)
+        # one array, eight read-only views: cheaper than eight small arrays
+        buf = np.array((*self._pd, *vd, *self._q, *rates, *self._pl, *self._vl, *self._acc_d, *wind))
+        buf.flags.writeable = False
+        self._state = PhysicsState(
+            t_s=self._t,
+            drone_pos_ned_m=buf[0:3],
+            drone_vel_ned_m_s=buf[3:6],
+            drone_q_wxyz=buf[6:10],
+            drone_rates_rad_s=buf[10:13],
+            load_pos_ned_m=buf[13:16],
+            load_vel_ned_m_s=buf[16:19],
+            cable_taut=self._taut,
+            thrust_n=self._thrust_n,
+            landed=self._landed,
+            cable_length_m=self._l,
+            cable_tension_n=self._tension_n,
+            drone_acc_ned_m_s2=buf[19:22],
+            wind_ned_m_s=buf[22:25],
+        )
+        return self._state
+
+    def _wind_step(self, dt_s: float) -> Vec3:
+        """Mean wind plus a first-order Gauss-Markov gust, advanced by ``dt_s``."""
+        w = self.cfg.wind
+        if not w.enabled:
+            return (0.0, 0.0, 0.0)
+        if w.gust_std_m_s > 0.0:
+            a = math.exp(-dt_s / w.gust_time_constant_s)
+            s = w.gust_std_m_s * math.sqrt(1.0 - a * a)
+            noise = self._rng.standard_normal(3)
+            self._gust = [a * self._gust[i] + s * float(noise[i]) for i in range(3)]
+        m = w.mean_ned_m_s
+        return (m[0] + self._gust[0], m[1] + self._gust[1], m[2] + self._gust[2])
+
+    # ------------------------------------------------------------------ one sub-step
+
+    def _substep(self, h: float, f: Vec3, wind: Vec3) -> None:
+        pd, vd, pl, vl = self._pd, self._vd, self._pl, self._vl
+        # cable length: reel in towards a shorter target
+        ldot = 0.0
+        if self._l_target < self._l:
+            ldot = -self._reel_rate
+        # contact mode of the drone, decided for the whole sub-step
+        fixed = self._drone_held
+        if not fixed and pd[2] >= -_GROUND_TOL_M and vd[2] >= -_GROUND_TOL_M:
+            y0 = (*pd, 0.0, 0.0, 0.0, *pl, *vl)
+            taut0, k0 = self._taut_mode(y0, f, wind, False, ldot)
+            if k0 is None:
+                k0 = self._deriv(y0, f, wind, taut0, False, ldot)
+            if k0[5] >= 0.0:
+                fixed = True
+        self._landed = fixed and not self._drone_held
+        if fixed:
+            vd[0] = vd[1] = vd[2] = 0.0
+            if self._landed:
+                pd[2] = 0.0
+        y = (*pd, *vd, *pl, *vl)
+        taut, k1 = self._taut_mode(y, f, wind, fixed, ldot)
+        # RK4
+        if k1 is None:
+            k1 = self._deriv(y, f, wind, taut, fixed, ldot)
+        tension_start = self._last_tension
+        hh = 0.5 * h
+        k2 = self._deriv([a + hh * b for a, b in zip(y, k1, strict=True)], f, wind, taut, fixed, ldot)
+        k3 = self._deriv([a + hh * b for a, b in zip(y, k2, strict=True)], f, wind, taut, fixed, ldot)
+        k4 = self._deriv([a + h * b for a, b in zip(y, k3, strict=True)], f, wind, taut, fixed, ldot)
+        h6 = h / 6.0
+        yn = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
+        self._tension_n = tension_start
+        pd[:] = yn[0:3]
+        vd[:] = yn[3:6]
+        pl[:] = yn[6:9]
+        vl[:] = yn[9:12]
+        if ldot < 0.0:
+            self._l = max(self._l_target, self._l + ldot * h)
+        snapped = self._project_cable(taut, fixed, ldot)
+        self._taut = (taut and self._tension_n > self._tension_min) or snapped
+        self._ground_contact(h, fixed)
+
+    def _taut_mode(
+        self, y: tuple[float, ...], f: Vec3, wind: Vec3, fixed: bool, ldot: float
+    ) -> tuple[bool, tuple[float, ...] | None]:
+        """Cable taut at the start of a sub-step: at full length, not moving in, tension > 0.
+
+        Returns the mode and, when taut, the derivative at ``y`` (RK4's first stage).
+        """
+        dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if r < self._l - _R_TOL_M or r <= 0.0:
+            return False, None
+        vr = (dx * (y[9] - y[3]) + dy * (y[10] - y[4]) + dz * (y[11] - y[5])) / r
+        if vr < ldot - _VR_TOL_M_S:
+            return False, None
+        k = self._deriv(y, f, wind, True, fixed, ldot)
+        if self._last_tension > self._tension_min:
+            return True, k
+        return False, None
+
+    def _deriv(
+        self, y: Sequence[float], f: Vec3, wind: Vec3, taut: bool, fixed: bool, ldot: float
+    ) -> tuple[float, ...]:
+        """d/dt of ``(p_d, v_d, p_l, v_l)``; stores the tension in ``_last_tension``."""
+        M, m, g = self._M, self._m, self._g
+        vdx, vdy, vdz = y[3], y[4], y[5]
+        vlx, vly, vlz = y[9], y[10], y[11]
+        # drone forces: thrust, gravity, drag on the air-relative velocity
+        rx, ry, rz = vdx - wind[0], vdy - wind[1], vdz - wind[2]
+        c = self._kl_d + self._kq_d * math.sqrt(rx * rx + ry * ry + rz * rz)
+        fdx, fdy, fdz = f[0] - c * rx, f[1] - c * ry, f[2] + M * g - c * rz
+        # load forces: gravity, drag
+        rx, ry, rz = vlx - wind[0], vly - wind[1], vlz - wind[2]
+        c = self._kq_l * math.sqrt(rx * rx + ry * ry + rz * rz)
+        flx, fly, flz = -c * rx, -c * ry, m * g - c * rz
+        tension = 0.0
+        nx = ny = nz = 0.0
+        if taut:
+            dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            nx, ny, nz = dx / r, dy / r, dz / r
+            wx, wy, wz = vlx - vdx, vly - vdy, vlz - vdz
+            v2 = (wx * wx + wy * wy + wz * wz - ldot * ldot) / r
+            if fixed:
+                tension = m * ((nx * flx + ny * fly + nz * flz) / m + v2)
+            else:
+                mu_r = M * m / (M + m)
+                tension = mu_r * (
+                    nx * (flx / m - fdx / M) + ny * (fly / m - fdy / M) + nz * (flz / m - fdz / M) + v2
+                )
+            tension = max(tension, 0.0)
+        self._last_tension = tension
+        if fixed:
+            adx = ady = adz = 0.0
+            vdx = vdy = vdz = 0.0
+        else:
+            adx = (fdx + tension * nx) / M
+            ady = (fdy + tension * ny) / M
+            adz = (fdz + tension * nz) / M
+        alx = (flx - tension * nx) / m
+        aly = (fly - tension * ny) / m
+        alz = (flz - tension * nz) / m
+        if y[8] >= -_GROUND_TOL_M and alz > 0.0:  # the ground holds the load up
+            alz = 0.0
+        return (vdx, vdy, vdz, adx, ady, adz, vlx, vly, vlz, alx, aly, alz)
+
+    def _project_cable(self, taut: bool, fixed: bool, ldot: float) -> bool:
+        """Enforce ``|p_l - p_d| <= l``: back onto the constraint (taut) or snap taut (slack).
+
+        Returns True when a slack cable snapped taut in this sub-step.
+        """
+        pd, vd, pl, vl = self._pd, self._vd, self._pl, self._vl
+        dx, dy, dz = pl[0] - pd[0], pl[1] - pd[1], pl[2] - pd[2]
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if r <= 0.0 or (not taut and r <= self._l):
+            return False
+        nx, ny, nz = dx / r, dy / r, dz / r
+        wd = 0.0 if fixed else self._m / (self._M + self._m)  # share of a correction the drone takes
+        wl = 1.0 - wd
+        err = r - self._l
+        a, b = wd * err, wl * err
+        pd[0] += a * nx
+        pd[1] += a * ny
+        pd[2] += a * nz
+        pl[0] -= b * nx
+        pl[1] -= b * ny
+        pl[2] -= b * nz
+        vr = nx * (vl[0] - vd[0]) + ny * (vl[1] - vd[1]) + nz * (vl[2] - vd[2]) - ldot
+        if taut:
+            dv = vr  # stay on the constraint
+        elif vr > 0.0:
+            dv = (1.0 + self._restitution) * vr  # slack-to-taut snap
+        else:
+            return True
+        a, b = wd * dv, wl * dv
+        vd[0] += a * nx
+        vd[1] += a * ny
+        vd[2] += a * nz
+        vl[0] -= b * nx
+        vl[1] -= b * ny
+        vl[2] -= b * nz
+        return not taut
+
+    def _ground_contact(self, h: float, fixed: bool) -> None:
+        pd, vd, pl, vl = self._pd, self._vd, self._pl, self._vl
+        if not self._drone_held and pd[2] > 0.0:
+            pd[2] = 0.0
+            vd[2] = min(vd[2], 0.0)
+        if pl[2] >= 0.0:
+            pl[2] = 0.0
+            vl[2] = min(vl[2], 0.0)
+            decay = math.exp(-self.cfg.physics.ground_friction_1_s * h)
+            vl[0] *= decay
+            vl[1] *= decay
+
+
+__all__ = [
+    "IDENTITY_Q",
+    "AttitudeCommand",
+    "PhysicsState",
+    "SlungLoadPhysics",
+    "ground_state",
+    "hover_state",
+    "initial_state",
+]
