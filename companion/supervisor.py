@@ -252,12 +252,18 @@ class Decision:
     detail: str
 
 
+def _inside(v: float, lo_hi: tuple[float, float]) -> bool:
+    lo, hi = lo_hi
+    tol = 1e-9 * max(1.0, abs(lo), abs(hi))  # a range [mu, mu] admits mu written through YAML
+    return lo - tol <= v <= hi + tol
+
+
 def check_validity(
     cable_length_m: float, mass_ratio: float, validity: ValidityRange
 ) -> tuple[AbortReason, str] | None:
     """None if both parameters are inside the policy's ranges, else the reason and details."""
     lo, hi = validity.mass_ratio
-    if not (lo <= mass_ratio <= hi):
+    if not _inside(mass_ratio, validity.mass_ratio):
         return (
             AbortReason.MASS_RATIO_OUT_OF_RANGE,
             f"mass ratio {mass_ratio:.4f} outside [{lo:.4f}, {hi:.4f}]",
@@ -265,7 +271,7 @@ def check_validity(
     if not math.isfinite(cable_length_m):
         return AbortReason.CABLE_UNMEASURED, "cable length not measured"
     lo, hi = validity.cable_length_m
-    if not (lo <= cable_length_m <= hi):
+    if not _inside(cable_length_m, validity.cable_length_m):
         return (
             AbortReason.CABLE_OUT_OF_RANGE,
             f"cable length {cable_length_m:.3f} m outside [{lo:.3f}, {hi:.3f}] m",
@@ -352,7 +358,7 @@ def derive_event(
         if obs.preflight_ok is False:
             return Event.REFUSED, AbortReason.PREFLIGHT_FAILED, obs.preflight_message
         lo, hi = p.validity.mass_ratio
-        if not lo <= est.mass_ratio <= hi:
+        if not _inside(est.mass_ratio, p.validity.mass_ratio):
             detail = f"mass ratio {est.mass_ratio:.4f} outside [{lo:.4f}, {hi:.4f}]"
             return Event.REFUSED, AbortReason.MASS_RATIO_OUT_OF_RANGE, detail
         if obs.preflight_ok and est.drone_valid and obs.link_up:

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from companion.estimation import Estimate
 from companion.supervisor import SupervisorParams, ValidityRange
+from policies.artifacts import SCHEMA_VERSION as ARTIFACT_SCHEMA_VERSION
+from policies.artifacts import PolicyManifest, save_artifact
 
 
 def make_estimate(
@@ -81,3 +84,62 @@ def make_supervisor_params(**overrides: object) -> SupervisorParams:
 def sup_params() -> SupervisorParams:
     """Default supervisor parameters."""
     return make_supervisor_params()
+
+
+def make_artifact(
+    root: Path,
+    name: str = "tiny_accel",
+    action_form: str = "acceleration",
+    homogeneous: bool = True,
+    validity: dict[str, tuple[float, float]] | None = None,
+    seed: int = 0,
+    hidden: tuple[int, int] = (16, 12),
+    action_limit_nd: float = 0.5,
+    gain: float = 1.0,
+) -> Path:
+    """A small random actor saved with the real :func:`policies.artifacts.save_artifact`."""
+    obs = (
+        ("theta", "theta_rate_nd", "x_nd", "x_rate_nd")
+        if homogeneous
+        else ("theta", "theta_rate_rad_s", "x_m", "x_rate_m_s", "target_dx_m", "target_dz_m")
+    )
+    rng = np.random.default_rng(seed)
+    n0, n1 = hidden
+    layers = {
+        "w0": rng.normal(0, 1.0 / math.sqrt(len(obs)), (len(obs), n0)),
+        "b0": rng.normal(0, 0.1, n0),
+        "w1": rng.normal(0, 1.0 / math.sqrt(n0), (n0, n1)),
+        "b1": rng.normal(0, 0.1, n1),
+        "w2": gain * rng.normal(0, 1.0 / math.sqrt(n1), (n1, 1)),
+        "b2": np.zeros(1),
+    }
+    manifest = PolicyManifest(
+        schema_version=ARTIFACT_SCHEMA_VERSION,
+        name=name,
+        system="slung-load",
+        action_form=action_form,
+        homogeneous=homogeneous,
+        observation=obs,
+        action_limit_nd=action_limit_nd,
+        dt_tau=0.02 * math.sqrt(9.81 / 0.5),
+        sample_period_s=None if homogeneous else 0.02,
+        nominal={"cable_length_m": 0.5, "drone_mass_kg": 0.85, "load_mass_kg": 0.062},
+        validity=validity or {"cable_length_m": (0.1, 5.0), "mass_ratio": (0.0, 0.5)},
+        task={
+            "step_nd": 1.5,
+            "target_x_nd": 1.5 + math.sqrt(0.5),
+            "target_z_nd": math.sqrt(0.5),
+            "episode_tau": 20.0,
+        },
+        network={
+            "hidden": list(hidden),
+            "activation": "relu",
+            "output": "tanh",
+            "weights": "actor.npz",
+        },
+        training={"command": "tests/companion/conftest.py make_artifact", "seed": seed},
+        final_evaluation={},
+    )
+    return save_artifact(
+        root / name, manifest, {k: v.astype(np.float32) for k, v in layers.items()}
+    )
