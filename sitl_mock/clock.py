@@ -1,0 +1,151 @@
+"""The mock vehicle's clocks: real time, lockstep with the companion, and caller-stepped.
+
+The simulation advances in whole mocap frames (``1 / mocap.rate_hz``, 250 Hz by
+default); simulation time is ``frame * dt`` exactly, so runs repeat bit for bit
+with a seed. What differs is what paces the frames:
+
+* ``REALTIME``: frame ``k`` is due at ``wall_start + k dt / speed_factor`` on the
+  injected monotonic wall clock; a loop that falls behind by more than
+  ``max_lag_s`` re-anchors and counts an overrun.
+* ``LOCKSTEP``: after emitting frame ``k`` the vehicle waits (at most
+  ``lockstep_timeout_s`` of wall time) for the companion's answer: the next
+  setpoint (SET_POSITION_TARGET_LOCAL_NED or SET_ATTITUDE_TARGET) arriving
+  after frame ``k`` went out; the contract is one setpoint per frame with
+  ``time_boot_ms`` equal to the frame's timestamp. If the peer stays silent past
+  the bound the vehicle *free-runs* (advances without waiting) until setpoints
+  come back, so offboard-loss failsafes still fire quickly in simulation time.
+  ``free_run_max_rtf`` optionally caps the free-running speed.
+* ``STEPPED``: the caller advances the simulation (``MockVehicle.step``); used by
+  tests and the physics-only benchmark.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import Enum
+
+
+class ClockMode(Enum):
+    """What paces the simulation's frames."""
+
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
+    STEPPED = "stepped"
+
+
+@dataclass(frozen=True, slots=True)
+class ClockConfig:
+    """Pacing of the simulation (see the module docstring)."""
+
+    mode: ClockMode = ClockMode.REALTIME
+    speed_factor: float = 1.0
+    lockstep_timeout_s: float = 0.5
+    free_run_max_rtf: float | None = None
+    max_lag_s: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.speed_factor) and self.speed_factor > 0.0):
+            raise ValueError(f"speed_factor must be > 0, got {self.speed_factor!r}")
+        if not (math.isfinite(self.lockstep_timeout_s) and 0.0 < self.lockstep_timeout_s <= 60.0):
+            raise ValueError(f"lockstep_timeout_s must be in (0, 60], got {self.lockstep_timeout_s!r}")
+        if self.free_run_max_rtf is not None and not self.free_run_max_rtf > 0.0:
+            raise ValueError(f"free_run_max_rtf must be > 0, got {self.free_run_max_rtf!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class ClockStats:
+    """Counters of the pacing: frames answered, timeouts, free-run frames, overruns."""
+
+    frames: int
+    answered: int
+    timeouts: int
+    free_run_frames: int
+    overruns: int
+    is_free_running: bool
+
+
+class Pacer:
+    """Paces frames per the :class:`ClockConfig`; ``wall()`` is a monotonic clock [s]."""
+
+    def __init__(self, cfg: ClockConfig, wall: Callable[[], float]) -> None:
+        self.cfg = cfg
+        self._wall = wall
+        self._anchor_wall_s: float | None = None
+        self._anchor_sim_s = 0.0
+        self._anchor_rtf: float | None = None
+        self._answer = asyncio.Event()
+        self.frames = 0
+        self.answered = 0
+        self.timeouts = 0
+        self.free_run_frames = 0
+        self.overruns = 0
+        self.is_free_running = False
+
+    def stats(self) -> ClockStats:
+        """A snapshot of the counters."""
+        return ClockStats(
+            self.frames, self.answered, self.timeouts, self.free_run_frames, self.overruns, self.is_free_running
+        )
+
+    def frame_sent(self) -> None:
+        """Frame ``k`` went out: from now on only a newer setpoint answers it."""
+        self._answer.clear()
+
+    def setpoint_arrived(self) -> None:
+        """A setpoint arrived (the lockstep answer; ends free-running)."""
+        self._answer.set()
+        if self.is_free_running:
+            self.is_free_running = False
+
+    def _reanchor(self, sim_s: float, rtf: float) -> None:
+        self._anchor_wall_s = self._wall()
+        self._anchor_sim_s = sim_s
+        self._anchor_rtf = rtf
+
+    async def _pace(self, sim_s: float, rtf: float) -> None:
+        if self._anchor_wall_s is None or self._anchor_rtf != rtf:
+            self._reanchor(sim_s, rtf)
+        assert self._anchor_wall_s is not None
+        due_s = self._anchor_wall_s + (sim_s - self._anchor_sim_s) / rtf
+        lag_s = self._wall() - due_s
+        if lag_s > self.cfg.max_lag_s:
+            self.overruns += 1
+            self._reanchor(sim_s, rtf)
+            await asyncio.sleep(0)
+        elif lag_s < 0.0:
+            await asyncio.sleep(-lag_s)
+        else:
+            await asyncio.sleep(0)
+
+    async def after_frame(self, sim_s: float) -> None:
+        """Wait as the mode says before the frame after ``sim_s`` is computed."""
+        self.frames += 1
+        mode = self.cfg.mode
+        if mode == ClockMode.REALTIME:
+            await self._pace(sim_s, self.cfg.speed_factor)
+            return
+        if mode == ClockMode.STEPPED:
+            await asyncio.sleep(0)
+            return
+        if not self.is_free_running:
+            if self._answer.is_set():
+                self.answered += 1
+                await asyncio.sleep(0)
+                return
+            try:
+                async with asyncio.timeout(self.cfg.lockstep_timeout_s):
+                    await self._answer.wait()
+                self.answered += 1
+                return
+            except TimeoutError:
+                self.timeouts += 1
+                self.is_free_running = True
+                self._anchor_wall_s = None
+        self.free_run_frames += 1
+        if self.cfg.free_run_max_rtf is not None:
+            await self._pace(sim_s, self.cfg.free_run_max_rtf)
+        else:
+            await asyncio.sleep(0)

@@ -1,0 +1,197 @@
+"""MAVLink 2 over UDP for the mock vehicle: an asyncio datagram endpoint with pymavlink's codec.
+
+This module owns the socket side of the vehicle's MAVLink link and nothing of
+its meaning: datagrams in, decoded messages out to a callback; messages in,
+packed frames out. Like PX4 SITL, the vehicle binds one UDP port (default
+127.0.0.1:14580) and sends to a configured peer (default 127.0.0.1:14540, the
+offboard API port) and to whoever last sent to it. Decoding is pymavlink's
+``MAVLink.parse_buffer`` with robust parsing (one parser per peer address),
+inside :class:`asyncio.DatagramProtocol` callbacks: nothing blocks. Garbage
+bytes, bad CRCs and undecodable frames are counted and dropped, never raised.
+The link's faults (down, loss, corruption, delay on the simulation clock) are
+applied in both directions by a :class:`~sitl_mock.faults.LinkFaultInjector`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, cast
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink
+
+import sitl_mock.protocol_version  # noqa: F401  (registers PROTOCOL_VERSION)
+from sitl_mock.events import EventLog
+from sitl_mock.faults import LinkFaultInjector
+
+Address = tuple[str, int]
+MAX_PEERS = 16
+
+
+@dataclass(frozen=True, slots=True)
+class MavlinkConfig:
+    """Where the vehicle listens and whom it talks to (port 0: an ephemeral port)."""
+
+    host: str = "127.0.0.1"
+    bind_port: int = 14580
+    target_port: int | None = 14540
+    system_id: int = 1
+    component_id: int = 1
+
+
+class MavlinkEndpoint(asyncio.DatagramProtocol):
+    """The vehicle's UDP MAVLink endpoint; see the module docstring.
+
+    ``on_message(msg, addr)`` receives every well-formed message (not the
+    vehicle's own echoes), after the injected delay; ``on_arrival(msg)`` sees it
+    on arrival (the lockstep clock's cue); ``now_s()`` is the simulation clock.
+    """
+
+    def __init__(
+        self,
+        cfg: MavlinkConfig,
+        on_message: Callable[[Any, Address], None],
+        log: EventLog,
+        faults: LinkFaultInjector,
+        now_s: Callable[[], float],
+    ) -> None:
+        self.cfg = cfg
+        self._on_message = on_message
+        self._log = log
+        self._faults = faults
+        self._now_s = now_s
+        self._transport: asyncio.DatagramTransport | None = None
+        self.mav = mavlink.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
+        self._parsers: dict[Address, mavlink.MAVLink] = {}
+        self.target: Address | None = (cfg.host, cfg.target_port) if cfg.target_port else None
+        self.last_peer: Address | None = None
+        self.local_address: Address | None = None
+        self.on_send: Callable[[bytes], None] | None = None
+        self.on_arrival: Callable[[Any], None] | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    @classmethod
+    async def open(
+        cls,
+        cfg: MavlinkConfig,
+        on_message: Callable[[Any, Address], None],
+        log: EventLog,
+        faults: LinkFaultInjector,
+        now_s: Callable[[], float],
+    ) -> MavlinkEndpoint:
+        """Bind the UDP socket and return the running endpoint."""
+        loop = asyncio.get_running_loop()
+        _, proto = await loop.create_datagram_endpoint(
+            lambda: cls(cfg, on_message, log, faults, now_s), local_addr=(cfg.host, cfg.bind_port)
+        )
+        return proto
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self._transport = cast(asyncio.DatagramTransport, transport)
+        sock = transport.get_extra_info("sockname")
+        self.local_address = (str(sock[0]), int(sock[1]))
+
+    def error_received(self, exc: Exception) -> None:
+        self._log.count("link.socket_error")
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    # ------------------------------------------------------------------ receive
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        self._log.count("rx.datagrams")
+        admitted = self._faults.admit(bytes(data))
+        if admitted is not None:
+            self._decode(admitted, addr)
+
+    def _parser_for(self, addr: Address) -> mavlink.MAVLink:
+        parser = self._parsers.get(addr)
+        if parser is None:
+            if len(self._parsers) >= MAX_PEERS:
+                self._parsers.pop(next(iter(self._parsers)))
+            parser = mavlink.MAVLink(None)
+            parser.robust_parsing = True
+            self._parsers[addr] = parser
+        return parser
+
+    def _decode(self, data: bytes, addr: Address) -> None:
+        parser = self._parser_for(addr)
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # the codec raised on a malformed frame: count it, keep going
+            self._log.count("rx.garbage")
+            self._parsers.pop(addr, None)
+            return
+        good = False
+        for msg in msgs:
+            if msg.get_type() in ("BAD_DATA", "UNKNOWN") or msg.get_msgId() < 0:
+                self._log.count("rx.garbage")
+                continue
+            if msg.get_srcSystem() == self.cfg.system_id and msg.get_srcComponent() == self.cfg.component_id:
+                self._log.count("rx.own_echo")
+                continue
+            good = True
+            self._log.count("rx.messages")
+            if self.on_arrival is not None:
+                self.on_arrival(msg)
+            if not self._faults.hold(("rx", msg, addr), self._now_s()):
+                self._dispatch(msg, addr)
+        if good:
+            self.last_peer = addr
+
+    def _dispatch(self, msg: Any, addr: Address) -> None:
+        try:
+            self._on_message(msg, addr)
+        except Exception as exc:  # a handler bug must not kill the link: count it
+            self._log.count("rx.handler_error")
+            self._log.count(f"rx.handler_error.{type(exc).__name__}")
+
+    def release_delayed(self) -> None:
+        """Deliver received messages and send datagrams whose injected delay has elapsed."""
+        for item in self._faults.release(self._now_s()):
+            direction, payload, addr = cast(tuple[str, Any, Address], item)
+            if direction == "rx":
+                self._dispatch(payload, addr)
+            else:
+                self._sendto(payload, addr)
+
+    # ------------------------------------------------------------------ send
+
+    def destinations(self) -> list[Address]:
+        """The configured target and the last peer (once each)."""
+        out: list[Address] = []
+        if self.target is not None:
+            out.append(self.target)
+        if self.last_peer is not None and self.last_peer not in out:
+            out.append(self.last_peer)
+        return out
+
+    def _sendto(self, data: bytes, addr: Address) -> None:
+        if self._transport is None:
+            return
+        try:
+            self._transport.sendto(data, addr)
+            self._log.count("tx.datagrams")
+        except OSError:
+            self._log.count("link.socket_error")
+
+    def send(self, msg: Any) -> None:
+        """Pack ``msg`` with the vehicle's ids and send it to every destination (faults applied)."""
+        if self._transport is None:
+            return
+        data = msg.pack(self.mav)
+        if self.on_send is not None:
+            self.on_send(data)
+        now_s = self._now_s()
+        for addr in self.destinations():
+            admitted = self._faults.admit(data)
+            if admitted is not None and not self._faults.hold(("tx", admitted, addr), now_s):
+                self._sendto(admitted, addr)

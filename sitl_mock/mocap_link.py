@@ -1,0 +1,94 @@
+"""The vehicle's motion-capture output: the NatNet emitter plus its run-time faults.
+
+This module owns how the composed vehicle drives :mod:`sitl_mock.natnet`'s
+server: where it listens (command port) and where frames go (data port),
+whether mocap is emitted at all, and the frozen / dropped faults set by the
+run-time fault API or the vehicle file's schedule. A frozen tracker repeats
+the last poses it sent (with fresh frame numbers and timestamps); a dropped
+one sends nothing. Noise, latency, dropouts and lost frames of a healthy
+tracker are the emitter's own (``mocap`` section of the vehicle file).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl_mock.physics import PhysicsState
+from sitl_mock.vehicle_config import VehicleConfig
+
+Address = tuple[str, int]
+
+
+@dataclass(frozen=True, slots=True)
+class MocapLinkConfig:
+    """NatNet sockets: OptiTrack's defaults are command 1510, data 1511 (0: ephemeral)."""
+
+    enabled: bool = True
+    host: str = "127.0.0.1"
+    command_port: int = 1510
+    data_port_target: int | None = 1511
+
+
+class MocapOutput:
+    """Feeds the NatNet server one frame per simulation frame, with freeze/drop faults."""
+
+    def __init__(self, cfg: VehicleConfig, link: MocapLinkConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.link = link
+        self._rng = rng
+        self.is_frozen = cfg.mocap.frozen
+        self.is_dropped = False
+        self.schedule_frozen = False
+        self.schedule_dropped = False
+        self._server: object | None = None
+        self._frozen_state: PhysicsState | None = None
+        self.frames_sent = 0
+        self.frames_withheld = 0
+
+    async def open(self) -> None:
+        """Start the NatNet server (if enabled)."""
+        if not self.link.enabled:
+            return
+        from sitl_mock.natnet import NatNetServer
+
+        server = NatNetServer(self.cfg, self._rng)
+        await server.start(self.link.host, self.link.command_port, self.link.data_port_target)
+        self._server = server
+
+    def close(self) -> None:
+        """Close the server's sockets (idempotent)."""
+        if self._server is not None:
+            self._server.close()  # type: ignore[attr-defined]
+            self._server = None
+
+    @property
+    def command_address(self) -> Address:
+        """The NatNet command socket's bound address."""
+        if self._server is None:
+            raise RuntimeError("mocap is disabled")
+        return self._server.command_address  # type: ignore[attr-defined, no-any-return]
+
+    @property
+    def data_address(self) -> Address | None:
+        """Where frames are sent (None until a target is known)."""
+        if self._server is None:
+            return None
+        return self._server.data_address  # type: ignore[attr-defined, no-any-return]
+
+    def emit(self, frame: int, t_s: float, state: PhysicsState) -> None:
+        """Send frame ``frame`` at simulation time ``t_s`` (or withhold it under a fault)."""
+        if self._server is None:
+            return
+        if self.is_dropped or self.schedule_dropped:
+            self.frames_withheld += 1
+            return
+        if self.is_frozen or self.schedule_frozen:
+            if self._frozen_state is None:
+                self._frozen_state = state
+            state = self._frozen_state
+        else:
+            self._frozen_state = None
+        self._server.send_frame(frame, t_s, state)  # type: ignore[attr-defined]
+        self.frames_sent += 1
