@@ -57,8 +57,10 @@ class TrainSetup:
     final_evaluation: Callable[[Policy], dict[str, Any]]
 
 
-def _cfg(args: argparse.Namespace, steps: int, eval_every: int) -> ddpg.DDPGConfig:
+def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
+         reward_scale: float = 1.0) -> ddpg.DDPGConfig:
     return ddpg.DDPGConfig(
+        reward_scale=reward_scale if args.reward_scale is None else args.reward_scale,
         seed=args.seed, total_env_steps=args.steps or steps,
         updates_per_env_step=args.updates_per_step or 0.125, batch_size=args.batch_size,
         eval_every_env_steps=args.eval_every or eval_every,
@@ -68,7 +70,9 @@ def _cfg(args: argparse.Namespace, steps: int, eval_every: int) -> ddpg.DDPGConf
 
 def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=args.n_envs, domain_randomization=dr))
-    cfg = _cfg(args, 400_000, 400 * args.n_envs)
+    # the swing-up's returns reach -4000: scaled by 0.01 the critic's targets are O(1) and
+    # it need not spend its first thousands of updates growing its output layer
+    cfg = _cfg(args, 400_000, 400 * args.n_envs, reward_scale=0.01)
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
         return PolicySpec(act=act, homogeneous=not dr, action_limit_nd=env.action_limit,

@@ -38,6 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--updates-per-step", type=float, default=None,
                    help="gradient updates per environment transition")
     p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--reward-scale", type=float, default=None,
+                   help="multiplies rewards inside the critic (default: 0.01 pendulum, 1 slung load)")
     p.add_argument("--eval-every", type=int, default=None, help="transitions between evaluations")
     p.add_argument("--stop-after-successes", type=int, default=0)
     p.add_argument("--lag-tau-max", type=float, default=None,
