@@ -1,0 +1,199 @@
+"""Flight logs: the .tlog read back by pymavlink and mavlogdump, the frame log's round
+trip and torn tail, and both logs surviving a SIGKILL of the writing process."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from companion.link.base import LinkConfig
+from companion.link.mavlink import MavlinkLink
+from companion.logs.framelog import FrameLogError, FrameLogWriter, read_framelog
+from companion.logs.tlog import TlogWriter
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def read_tlog(path: Path) -> list[tuple[float, str]]:
+    """(timestamp_s, type) of every message pymavlink reads from ``path``."""
+    conn = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    out = []
+    try:
+        for _ in range(100_000):
+            msg = conn.recv_match(blocking=False)
+            if msg is None:
+                break
+            out.append((msg._timestamp, msg.get_type()))
+    finally:
+        conn.close()
+    return out
+
+
+async def test_tlog_records_link_traffic_both_ways(tmp_path: Path) -> None:
+    path = tmp_path / "flight.tlog"
+    tlog = TlogWriter(path).start()
+    link = await MavlinkLink.open(
+        LinkConfig(local_host="127.0.0.1", local_port=0, heartbeat_rate_hz=20.0), tlog=tlog
+    )
+    peer = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    loop = asyncio.get_running_loop()
+    transport, _ = await loop.create_datagram_endpoint(asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0))
+    try:
+        for _ in range(3):
+            transport.sendto(peer.heartbeat_encode(2, 12, 1, 0, 4).pack(peer), link.local_address)
+            peer.seq += 1
+        await link.wait_status(lambda s: s.heartbeats >= 3, 2.0)
+        assert link.send_position_target_local_ned(5, pos_ned_m=(1.0, 2.0, -3.0))
+        await asyncio.sleep(0.12)  # a few 20 Hz heartbeats of our own
+    finally:
+        await link.close()
+        transport.close()
+        tlog.close()
+    messages = read_tlog(path)
+    types = [t for _, t in messages]
+    assert types.count("HEARTBEAT") >= 4  # 3 in, at least 1 out
+    assert "SET_POSITION_TARGET_LOCAL_NED" in types
+    stamps = [t for t, _ in messages]
+    assert all(abs(t - time.time()) < 60 for t in stamps) and stamps == sorted(stamps)
+    assert tlog.stats.records == len(messages) and tlog.stats.dropped == 0
+    dump = subprocess.run(
+        [sys.executable, str(REPO / ".venv/bin/mavlogdump.py"), "--types", "SET_POSITION_TARGET_LOCAL_NED", str(path)],
+        capture_output=True, text=True, timeout=60, check=True,
+    )
+    assert "SET_POSITION_TARGET_LOCAL_NED" in dump.stdout and "x : 1.0" in dump.stdout
+
+
+def test_tlog_buffer_full_drops_and_counts(tmp_path: Path) -> None:
+    writer = TlogWriter(tmp_path / "small.tlog", max_buffer_bytes=100)
+    assert not writer.write(1, b"x")  # not started: nowhere to write
+    writer.start()
+    writer._stop.set()  # freeze the flusher so the buffer fills
+    writer._thread.join(1.0)  # type: ignore[union-attr]
+    assert writer.write(1, b"\xfd" * 50)
+    assert not writer.write(2, b"\xfd" * 50)
+    writer.close()
+    assert writer.stats.dropped == 2 and writer.stats.records == 1
+    with pytest.raises(ValueError, match="flush period"):
+        TlogWriter(tmp_path / "x.tlog", flush_period_s=0.5)
+
+
+def test_framelog_round_trip_and_schema(tmp_path: Path) -> None:
+    path = tmp_path / "frames.hlf"
+    columns = ["time_s", "frame", "theta_rad", "u_nd"]
+    with FrameLogWriter(path, columns, meta={"policy": "nominal"}) as log:
+        for i in range(1000):
+            assert log.write({"time_s": i * 0.004, "frame": i, "theta_rad": math.sin(i / 50), "u_nd": i % 7})
+        assert log.write({"time_s": 4.0})  # missing columns are NaN
+        with pytest.raises(ValueError, match="outside the schema"):
+            log.write({"time_s": 1.0, "bogus": 2.0})
+    assert log.stats.rows == 1001 and log.stats.dropped == 0
+    back = read_framelog(path)
+    assert back.meta == {"policy": "nominal"} and back.names == tuple(columns) and back.torn_bytes == 0
+    assert back.rows == 1001
+    np.testing.assert_array_equal(back.columns["frame"][:1000], np.arange(1000))
+    np.testing.assert_allclose(back.columns["theta_rad"][:1000], np.sin(np.arange(1000) / 50))
+    assert back.columns["time_s"][-1] == 4.0 and math.isnan(back.columns["u_nd"][-1])
+    with pytest.raises(ValueError, match="unique"):
+        FrameLogWriter(path, ["a", "a"])
+
+
+def test_framelog_torn_and_corrupt_tail(tmp_path: Path) -> None:
+    path = tmp_path / "frames.hlf"
+    log = FrameLogWriter(path, ["t", "x"], max_block_rows=10).start()
+    for i in range(35):
+        log.write({"t": float(i), "x": 2.0 * i})
+    log.close()
+    full = path.read_bytes()
+    assert read_framelog(path).blocks == 4
+    path.write_bytes(full[:-7])  # torn last block
+    torn = read_framelog(path)
+    assert torn.blocks == 3 and torn.rows == 30 and torn.torn_bytes > 0
+    np.testing.assert_array_equal(torn.columns["x"], 2.0 * np.arange(30))
+    corrupt = bytearray(full)
+    corrupt[-3] ^= 0xFF  # CRC mismatch in the last block
+    path.write_bytes(bytes(corrupt))
+    assert read_framelog(path).rows == 30
+    path.write_bytes(b"garbage")
+    with pytest.raises(FrameLogError, match="bad magic"):
+        read_framelog(path)
+
+
+def test_framelog_full_queue_drops_and_counts(tmp_path: Path) -> None:
+    log = FrameLogWriter(tmp_path / "f.hlf", ["a"], queue_rows=4)
+    results = [log.write({"a": 1.0}) for _ in range(6)]  # writer thread not started yet
+    assert results == [True] * 4 + [False] * 2 and log.stats.dropped == 2
+    log.start()
+    log.close()
+    assert read_framelog(tmp_path / "f.hlf").rows == 4
+
+
+CHILD = textwrap.dedent(
+    """
+    import os, sys, time
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+    from companion.logs.framelog import FrameLogWriter
+    from companion.logs.tlog import TlogWriter
+    out = sys.argv[1]
+    frames = FrameLogWriter(out + "/frames.hlf", ["time_s", "i"]).start()
+    tlog = TlogWriter(out + "/flight.tlog").start()
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=191)
+    for i in range(100_000):
+        now = time.time()
+        frames.write({"time_s": now, "i": float(i)})
+        tlog.write(int(now * 1e6), mav.heartbeat_encode(18, 8, 0, i, 4).pack(mav))
+        mav.seq = (mav.seq + 1) % 256
+        os.write(1, repr(now).encode() + b"\\n")
+        time.sleep(0.004)
+    """
+)
+
+
+def test_sigkill_loses_at_most_100_ms(tmp_path: Path) -> None:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(tmp_path)], stdout=subprocess.PIPE, env=env, cwd=REPO
+    )
+    try:
+        assert child.stdout is not None
+        lines = 0
+        last_line = b"0"
+        deadline = time.monotonic() + 30.0
+        while lines < 150 and time.monotonic() < deadline:  # ~0.6 s of 250 Hz rows
+            line = child.stdout.readline()
+            if line:
+                lines += 1
+                last_line = line
+        assert lines == 150, "the writer child did not start"
+        child.send_signal(signal.SIGKILL)
+        rest = child.communicate(timeout=10)[0]
+    finally:
+        if child.poll() is None:
+            child.kill()
+    last_produced = float((rest.split() or [last_line])[-1])
+    frames = read_framelog(tmp_path / "frames.hlf")
+    assert frames.rows >= 100
+    last_frame = float(frames.columns["time_s"][-1])
+    np.testing.assert_array_equal(frames.columns["i"], np.arange(frames.rows))  # no holes
+    tlog = read_tlog(tmp_path / "flight.tlog")
+    last_tlog = tlog[-1][0]
+    assert len(tlog) >= 100
+    report = {"frame_lost_s": last_produced - last_frame, "tlog_lost_s": last_produced - last_tlog}
+    print(json.dumps(report))
+    assert report["frame_lost_s"] <= 0.1, json.dumps(report)
+    assert report["tlog_lost_s"] <= 0.1, json.dumps(report)
