@@ -1,0 +1,580 @@
+"""OptiTrack NatNet emitter: the mock's motion-capture system on the wire.
+
+Implements the NatNet bitstream **4.1** (Motive 3.1 and later; 3.0, 3.1 and
+4.0 can be chosen with ``mocap.natnet_version``) as laid out by the NatNet
+SDK's ``PacketClient.cpp``: little-endian, every packet a ``uint16 message id,
+uint16 payload bytes`` header. Frames (NAT_FRAMEOFDATA, id 7) hold, in order:
+frame number; marker sets; legacy unlabeled markers; rigid bodies (id,
+position, quaternion x y z w, mean marker error, params bit 0 = tracking
+valid); skeletons; assets (4.1); labeled markers (id = asset id << 16 |
+member id, position, size, params, residual); force plates; devices; the
+suffix (timecode, sub-frame, double timestamp, the three high-resolution
+timestamps in clock ticks: camera mid-exposure, data received, transmit;
+4.1's precision timestamp; params; end-of-data 0). From 4.1 on, each section's
+count is followed by its size in bytes, and each data description by its size.
+
+Three layers: pure ``encode_*`` functions (values -> bytes); a
+:class:`FrameSource` that turns NED poses into OptiTrack frames with the
+vehicle file's imperfections (noise, latency, dropouts, lost frames, frozen
+tracker), deterministic with the injected rng; and :class:`NatNetServer`, the
+asyncio shell answering the command port (NAT_CONNECT -> NAT_SERVERINFO,
+NAT_REQUEST_MODELDEF -> NAT_MODELDEF, NAT_KEEPALIVE, NAT_REQUEST_FRAMEOFDATA)
+and sending frames by unicast (the multicast flag is False).
+
+Axes: OptiTrack streams Y-up; from NED, ``x_opt = x_ned, y_opt = -z_ned,
+z_opt = y_ned``, a proper rotation applied to positions, marker offsets and
+the quaternion's vector part alike.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import struct
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl_mock.geometry import Quat, Vec3, q_from_body_z_yaw, q_mul, q_normalize, q_rotate, q_yaw
+from sitl_mock.physics import PhysicsState
+from sitl_mock.vehicle_config import MocapConfig, VehicleConfig
+
+log = logging.getLogger(__name__)
+
+NAT_CONNECT = 0
+NAT_SERVERINFO = 1
+NAT_REQUEST = 2
+NAT_RESPONSE = 3
+NAT_REQUEST_MODELDEF = 4
+NAT_MODELDEF = 5
+NAT_REQUEST_FRAMEOFDATA = 6
+NAT_FRAMEOFDATA = 7
+NAT_MESSAGESTRING = 8
+NAT_DISCONNECT = 9
+NAT_KEEPALIVE = 10
+NAT_UNRECOGNIZED_REQUEST = 100
+
+CLOCK_FREQUENCY_HZ = 10_000_000
+"""The high-resolution clock of the timing fields: 100 ns ticks."""
+APP_VERSION = (3, 1, 0, 0)
+SUPPORTED_VERSIONS = ((3, 0), (3, 1), (4, 0), (4, 1))
+MARKER_SIZE_M = 0.014
+MAX_PAYLOAD_BYTES = 65535
+
+Version = tuple[int, int]
+
+
+def ned_to_optitrack(v: Vec3) -> Vec3:
+    """A NED vector in OptiTrack's Y-up axes: ``(x, -z, y)``."""
+    return (v[0], -v[2], v[1])
+
+
+def ned_quat_to_optitrack_xyzw(q_wxyz: Quat) -> tuple[float, float, float, float]:
+    """A body->NED quaternion as OptiTrack sends it: ``(qx, qy, qz, qw)`` in Y-up axes."""
+    w, x, y, z = q_wxyz
+    return (x, -z, y, w)
+
+
+# --------------------------------------------------------------------------- values
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """A pose in local NED: position (m) and body FRD -> NED quaternion (w, x, y, z)."""
+
+    pos_ned_m: Vec3
+    q_wxyz: Quat
+
+
+@dataclass(frozen=True, slots=True)
+class RigidBodyDescription:
+    """A rigid body of the model definitions; ``marker_offsets_m`` in OptiTrack body axes."""
+
+    name: str
+    body_id: int
+    marker_offsets_m: tuple[Vec3, ...]
+    parent_id: int = -1
+
+
+@dataclass(frozen=True, slots=True)
+class RigidBodySample:
+    """One rigid body in a frame, OptiTrack axes (m), quaternion (qx, qy, qz, qw)."""
+
+    body_id: int
+    pos_m: Vec3
+    q_xyzw: tuple[float, float, float, float]
+    mean_error_m: float
+    tracking_valid: bool
+
+
+@dataclass(frozen=True, slots=True)
+class MarkerSample:
+    """One labeled marker: id (asset << 16 | member), position (m), size, params, residual."""
+
+    marker_id: int
+    pos_m: Vec3
+    size_m: float = MARKER_SIZE_M
+    params: int = 0
+    residual_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class MocapFrame:
+    """Everything one NAT_FRAMEOFDATA carries (empty sections are sent as zero counts)."""
+
+    frame_number: int
+    marker_sets: tuple[tuple[str, tuple[Vec3, ...]], ...]
+    rigid_bodies: tuple[RigidBodySample, ...]
+    labeled_markers: tuple[MarkerSample, ...]
+    timestamp_s: float
+    mid_exposure_ticks: int
+    data_received_ticks: int
+    transmit_ticks: int
+    timecode: int = 0
+    timecode_subframe: int = 0
+    params: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class ServerInfo:
+    """The NAT_SERVERINFO payload (``sSender_Server`` of the SDK)."""
+
+    name: str
+    app_version: tuple[int, int, int, int]
+    natnet_version: tuple[int, int, int, int]
+    clock_frequency_hz: int
+    data_port: int
+    is_multicast: bool = False
+    multicast_group: tuple[int, int, int, int] = (239, 255, 42, 99)
+
+
+# --------------------------------------------------------------------------- encoders
+
+
+def _v41(version: Version) -> bool:
+    return version >= (4, 1)
+
+
+def encode_packet(message_id: int, payload: bytes) -> bytes:
+    """Header ``<HH`` (message id, payload size) + payload; ValueError if it cannot fit."""
+    if len(payload) > MAX_PAYLOAD_BYTES:
+        raise ValueError(f"NatNet payload of {len(payload)} bytes exceeds {MAX_PAYLOAD_BYTES}")
+    return struct.pack("<HH", message_id, len(payload)) + payload
+
+
+def _cstr(s: str) -> bytes:
+    b = s.encode("utf-8")
+    if b"\0" in b:
+        raise ValueError(f"NatNet names cannot contain NUL: {s!r}")
+    return b + b"\0"
+
+
+def encode_server_info(info: ServerInfo) -> bytes:
+    """NAT_SERVERINFO: name[256], app version[4], NatNet version[4], clock Hz (u64), data port, multicast."""
+    name = info.name.encode("utf-8")[:255]
+    payload = struct.pack(
+        "<256s4B4BQH?4B",
+        name,
+        *info.app_version,
+        *info.natnet_version,
+        info.clock_frequency_hz,
+        info.data_port,
+        info.is_multicast,
+        *info.multicast_group,
+    )
+    return encode_packet(NAT_SERVERINFO, payload)
+
+
+def _section(count: int, body: bytes, version: Version) -> bytes:
+    """A frame section: count, then (4.1+) its size in bytes, then its data."""
+    if _v41(version):
+        return struct.pack("<ii", count, len(body)) + body
+    return struct.pack("<i", count) + body
+
+
+def encode_frame(frame: MocapFrame, version: Version = (4, 1)) -> bytes:
+    """NAT_FRAMEOFDATA (message id 7) for the given bitstream version."""
+    parts = [struct.pack("<i", frame.frame_number)]
+    ms = b"".join(
+        _cstr(name) + struct.pack("<i", len(pts)) + b"".join(struct.pack("<3f", *p) for p in pts)
+        for name, pts in frame.marker_sets
+    )
+    parts.append(_section(len(frame.marker_sets), ms, version))
+    parts.append(_section(0, b"", version))  # legacy unlabeled ("other") markers
+    rb = b"".join(
+        struct.pack("<i3f4ffh", b.body_id, *b.pos_m, *b.q_xyzw, b.mean_error_m, 1 if b.tracking_valid else 0)
+        for b in frame.rigid_bodies
+    )
+    parts.append(_section(len(frame.rigid_bodies), rb, version))
+    parts.append(_section(0, b"", version))  # skeletons
+    if _v41(version):
+        parts.append(_section(0, b"", version))  # assets
+    lm = b"".join(
+        struct.pack("<i3ffh", m.marker_id, *m.pos_m, m.size_m, m.params) + struct.pack("<f", m.residual_m)
+        for m in frame.labeled_markers
+    )
+    parts.append(_section(len(frame.labeled_markers), lm, version))
+    parts.append(_section(0, b"", version))  # force plates
+    parts.append(_section(0, b"", version))  # devices
+    suffix = struct.pack(
+        "<IIdQQQ",
+        frame.timecode,
+        frame.timecode_subframe,
+        frame.timestamp_s,
+        frame.mid_exposure_ticks,
+        frame.data_received_ticks,
+        frame.transmit_ticks,
+    )
+    if _v41(version):
+        secs = int(frame.timestamp_s)
+        frac = int((frame.timestamp_s - secs) * 2**32) & 0xFFFFFFFF
+        suffix += struct.pack("<II", secs & 0xFFFFFFFF, frac)
+    suffix += struct.pack("<hi", frame.params, 0)
+    parts.append(suffix)
+    return encode_packet(NAT_FRAMEOFDATA, b"".join(parts))
+
+
+def encode_model_def(bodies: Sequence[RigidBodyDescription], version: Version = (4, 1)) -> bytes:
+    """NAT_MODELDEF: a marker set and a rigid body description per body."""
+    descs: list[tuple[int, bytes]] = []
+    for b in bodies:
+        names = [f"Marker{i + 1}" for i in range(len(b.marker_offsets_m))]
+        descs.append((0, _cstr(b.name) + struct.pack("<i", len(names)) + b"".join(_cstr(n) for n in names)))
+    for b in bodies:
+        body = _cstr(b.name) + struct.pack("<ii3f", b.body_id, b.parent_id, 0.0, 0.0, 0.0)
+        body += struct.pack("<i", len(b.marker_offsets_m))
+        body += b"".join(struct.pack("<3f", *o) for o in b.marker_offsets_m)
+        body += b"".join(struct.pack("<i", 0) for _ in b.marker_offsets_m)  # required active labels
+        if version >= (4, 0):
+            body += b"".join(_cstr(f"Marker{i + 1}") for i in range(len(b.marker_offsets_m)))
+        descs.append((1, body))
+    out = [struct.pack("<i", len(descs))]
+    for kind, body in descs:
+        out.append(struct.pack("<ii", kind, len(body)) + body if _v41(version) else struct.pack("<i", kind) + body)
+    return encode_packet(NAT_MODELDEF, b"".join(out))
+
+
+# --------------------------------------------------------------------------- frame source
+
+
+def _load_pose(state: PhysicsState) -> Pose:
+    """The load as a rigid body: body z along the cable (drone -> load), the drone's heading."""
+    d = state.load_pos_ned_m - state.drone_pos_ned_m
+    r = float(np.linalg.norm(d))
+    q_d = (float(state.drone_q_wxyz[0]), float(state.drone_q_wxyz[1]), float(state.drone_q_wxyz[2]), float(state.drone_q_wxyz[3]))
+    bz = (float(d[0]) / r, float(d[1]) / r, float(d[2]) / r) if r > 1e-6 else (0.0, 0.0, 1.0)
+    pl = state.load_pos_ned_m
+    return Pose((float(pl[0]), float(pl[1]), float(pl[2])), q_from_body_z_yaw(bz, q_yaw(q_d)))
+
+
+def poses_from_state(state: PhysicsState) -> tuple[Pose, Pose]:
+    """Drone and load poses of a physics snapshot."""
+    p, q = state.drone_pos_ned_m, state.drone_q_wxyz
+    drone = Pose((float(p[0]), float(p[1]), float(p[2])), (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+    return drone, _load_pose(state)
+
+
+@dataclass(slots=True)
+class FrameStats:
+    """Counters of the frame source and the server."""
+
+    frames_built: int = 0
+    frames_lost: int = 0
+    dropouts_started: int = 0
+    frames_sent: int = 0
+    requests: int = 0
+    bad_packets: int = 0
+    send_errors: int = 0
+
+
+@dataclass(slots=True)
+class _Body:
+    desc: RigidBodyDescription
+    offsets_frd: tuple[Vec3, ...]
+    dropout_until_s: float = -math.inf
+
+
+class FrameSource:
+    """Turns NED poses into OptiTrack frames with noise, latency, dropouts, lost frames, freezing."""
+
+    def __init__(self, cfg: MocapConfig, load_marker_offsets_frd_m: Sequence[Vec3], rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self._rng = rng
+        self.frozen = cfg.frozen
+        self.stats = FrameStats()
+        self._bodies = (
+            _Body(
+                RigidBodyDescription("drone", cfg.drone_body_id, tuple(ned_to_optitrack(o) for o in cfg.drone_marker_offsets_frd_m)),
+                tuple(cfg.drone_marker_offsets_frd_m),
+            ),
+            _Body(
+                RigidBodyDescription("load", cfg.load_body_id, tuple(ned_to_optitrack(o) for o in load_marker_offsets_frd_m)),
+                tuple(load_marker_offsets_frd_m),
+            ),
+        )
+        self._history: deque[tuple[float, tuple[Pose, Pose]]] = deque()
+        self._last: tuple[Pose, Pose] | None = None
+
+    @property
+    def descriptions(self) -> tuple[RigidBodyDescription, ...]:
+        """The rigid bodies of the model definitions: "drone" and "load"."""
+        return tuple(b.desc for b in self._bodies)
+
+    def frame(self, frame_number: int, timestamp_s: float, drone: Pose, load: Pose) -> MocapFrame | None:
+        """The frame emitted at ``timestamp_s`` (poses sampled ``latency_s`` earlier), or None if lost."""
+        c = self.cfg
+        self.stats.frames_built += 1
+        self._history.append((timestamp_s, (drone, load)))
+        t_sample = timestamp_s - c.latency_s
+        while len(self._history) > 1 and self._history[1][0] <= t_sample + 1e-9:
+            self._history.popleft()
+        sampled_t, sampled = self._history[0]
+        if self.frozen and self._last is not None:
+            noisy = self._last
+        else:
+            noisy = (self._noisy(sampled[0]), self._noisy(sampled[1]))
+            self._last = noisy
+        u = self._rng.random(3)
+        if u[0] < c.lost_frame_probability:
+            self.stats.frames_lost += 1
+            return None
+        bodies: list[RigidBodySample] = []
+        markers: list[MarkerSample] = []
+        marker_sets: list[tuple[str, tuple[Vec3, ...]]] = []
+        for k, (body, pose) in enumerate(zip(self._bodies, noisy, strict=True)):
+            if timestamp_s >= body.dropout_until_s and u[1 + k] < c.dropout_probability:
+                body.dropout_until_s = timestamp_s + c.dropout_duration_s
+                self.stats.dropouts_started += 1
+            valid = timestamp_s >= body.dropout_until_s
+            pts = tuple(
+                ned_to_optitrack(_add(pose.pos_ned_m, q_rotate(pose.q_wxyz, o))) for o in body.offsets_frd
+            )
+            if valid:
+                bodies.append(
+                    RigidBodySample(
+                        body.desc.body_id,
+                        ned_to_optitrack(pose.pos_ned_m),
+                        ned_quat_to_optitrack_xyzw(pose.q_wxyz),
+                        c.noise_pos_m,
+                        True,
+                    )
+                )
+                marker_sets.append((body.desc.name, pts))
+                markers.extend(
+                    MarkerSample((body.desc.body_id << 16) | (i + 1), p, params=0x08, residual_m=c.noise_pos_m)
+                    for i, p in enumerate(pts)
+                )
+            else:
+                marker_sets.append((body.desc.name, ()))
+                if not c.dropout_omits_body:
+                    bodies.append(RigidBodySample(body.desc.body_id, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), 0.0, False))
+        return MocapFrame(
+            frame_number=frame_number,
+            marker_sets=tuple(marker_sets),
+            rigid_bodies=tuple(bodies),
+            labeled_markers=tuple(markers),
+            timestamp_s=sampled_t,
+            mid_exposure_ticks=_ticks(sampled_t),
+            data_received_ticks=_ticks(sampled_t),
+            transmit_ticks=_ticks(timestamp_s),
+        )
+
+    def _noisy(self, pose: Pose) -> Pose:
+        c = self.cfg
+        if c.noise_pos_m == 0.0 and c.noise_att_rad == 0.0:
+            return pose
+        n = self._rng.standard_normal(6).tolist()
+        p = pose.pos_ned_m
+        pos = (p[0] + c.noise_pos_m * n[0], p[1] + c.noise_pos_m * n[1], p[2] + c.noise_pos_m * n[2])
+        a = [c.noise_att_rad * x for x in n[3:]]
+        angle = math.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
+        if angle < 1e-15:
+            return Pose(pos, pose.q_wxyz)
+        s = math.sin(0.5 * angle) / angle
+        dq = (math.cos(0.5 * angle), a[0] * s, a[1] * s, a[2] * s)
+        return Pose(pos, q_normalize(q_mul(pose.q_wxyz, dq)))
+
+
+def _add(a: Vec3, b: Vec3) -> Vec3:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _ticks(t_s: float) -> int:
+    return max(0, round(t_s * CLOCK_FREQUENCY_HZ))
+
+
+# --------------------------------------------------------------------------- server
+
+
+Address = tuple[str, int]
+
+
+class _CommandProtocol(asyncio.DatagramProtocol):
+    def __init__(self, server: NatNetServer) -> None:
+        self._server = server
+
+    def datagram_received(self, data: bytes, addr: Address) -> None:
+        self._server._on_command(data, addr)
+
+    def error_received(self, exc: Exception) -> None:
+        log.debug("natnet command socket error: %s", exc)
+
+
+class NatNetServer:
+    """A NatNet server on loopback: command port answers, frames by unicast."""
+
+    def __init__(self, cfg: VehicleConfig, rng: np.random.Generator) -> None:
+        mv = cfg.mocap.natnet_version
+        self.version: Version = (mv[0], mv[1])
+        if self.version not in SUPPORTED_VERSIONS:
+            raise ValueError(f"mocap.natnet_version {mv} not supported (supported: {SUPPORTED_VERSIONS})")
+        self.cfg = cfg
+        self.source = FrameSource(cfg.mocap, cfg.load.marker_offsets_frd_m, rng)
+        self._cmd: asyncio.DatagramTransport | None = None
+        self._data: asyncio.DatagramTransport | None = None
+        self._target: Address | None = None
+        self._fixed_target = False
+        self._last_frame: bytes | None = None
+        self.clients: set[Address] = set()
+
+    @property
+    def stats(self) -> FrameStats:
+        """Counters: frames built/lost/sent, dropouts, requests, bad packets."""
+        return self.source.stats
+
+    @property
+    def frozen(self) -> bool:
+        """A frozen tracker repeats its last poses (fresh frame numbers and timestamps)."""
+        return self.source.frozen
+
+    @frozen.setter
+    def frozen(self, value: bool) -> None:
+        self.source.frozen = bool(value)
+
+    async def start(self, host: str = "127.0.0.1", command_port: int = 1510, data_port_target: int | None = 1511) -> None:
+        """Bind the command socket (port 0: ephemeral) and a data socket; frames go to
+        ``(host, data_port_target)``, or, with None, to the address each NAT_CONNECT came from."""
+        loop = asyncio.get_running_loop()
+        cmd, _ = await loop.create_datagram_endpoint(lambda: _CommandProtocol(self), local_addr=(host, command_port))
+        self._cmd = cmd
+        data, _ = await loop.create_datagram_endpoint(asyncio.DatagramProtocol, local_addr=(host, 0))
+        self._data = data
+        if data_port_target is not None:
+            self._target = (host, int(data_port_target))
+            self._fixed_target = True
+
+    @property
+    def command_address(self) -> Address:
+        """Bound address of the command socket."""
+        if self._cmd is None:
+            raise RuntimeError("NatNetServer not started")
+        host, port = self._cmd.get_extra_info("sockname")[:2]
+        return (str(host), int(port))
+
+    @property
+    def data_address(self) -> Address | None:
+        """Where frames go (None until a client connects when no target was given)."""
+        return self._target
+
+    def server_info(self) -> ServerInfo:
+        """What NAT_SERVERINFO announces."""
+        data_port = self._target[1] if self._target is not None else 0
+        if self._target is None and self._data is not None:
+            data_port = int(self._data.get_extra_info("sockname")[1])
+        mv = self.cfg.mocap.natnet_version
+        return ServerInfo(self.cfg.mocap.server_name, APP_VERSION, mv, CLOCK_FREQUENCY_HZ, data_port)
+
+    def send_frame(
+        self,
+        frame_number: int,
+        timestamp_s: float,
+        drone_pose: Pose | PhysicsState,
+        load_pose: Pose | None = None,
+    ) -> bool:
+        """Emit one frame (poses in NED, or a whole :class:`PhysicsState`); False if not sent."""
+        if isinstance(drone_pose, PhysicsState):
+            drone, load = poses_from_state(drone_pose)
+        else:
+            if load_pose is None:
+                raise ValueError("send_frame needs the load pose with an explicit drone pose")
+            drone, load = drone_pose, load_pose
+        frame = self.source.frame(frame_number, timestamp_s, drone, load)
+        if frame is None:
+            return False
+        packet = encode_frame(frame, self.version)
+        self._last_frame = packet
+        if self._data is None or self._target is None:
+            return False
+        try:
+            self._data.sendto(packet, self._target)
+        except OSError as exc:
+            self.stats.send_errors += 1
+            log.warning("natnet: frame %d not sent: %s", frame_number, exc)
+            return False
+        self.stats.frames_sent += 1
+        return True
+
+    def close(self) -> None:
+        """Close both sockets (idempotent)."""
+        for t in (self._cmd, self._data):
+            if t is not None:
+                t.close()
+        self._cmd = self._data = None
+
+    def _on_command(self, data: bytes, addr: Address) -> None:
+        if len(data) < 4:
+            self._bad(addr, f"{len(data)} bytes, shorter than a header")
+            return
+        message_id, n_bytes = struct.unpack_from("<HH", data)
+        if n_bytes > len(data) - 4:
+            self._bad(addr, f"header says {n_bytes} payload bytes, datagram has {len(data) - 4}")
+            return
+        self.stats.requests += 1
+        reply: bytes | None
+        if message_id == NAT_CONNECT:
+            self.clients.add(addr)
+            if not self._fixed_target:
+                self._target = addr
+            reply = encode_server_info(self.server_info())
+        elif message_id == NAT_REQUEST_MODELDEF:
+            reply = encode_model_def(self.source.descriptions, self.version)
+        elif message_id == NAT_REQUEST_FRAMEOFDATA:
+            reply = self._last_frame
+        elif message_id == NAT_KEEPALIVE:
+            self.clients.add(addr)
+            reply = None
+        elif message_id == NAT_DISCONNECT:
+            self.clients.discard(addr)
+            if not self._fixed_target and self._target == addr:
+                self._target = None
+            reply = None
+        else:
+            reply = encode_packet(NAT_UNRECOGNIZED_REQUEST, b"")
+        if reply is not None and self._cmd is not None:
+            self._cmd.sendto(reply, addr)
+
+    def _bad(self, addr: Address, why: str) -> None:
+        self.stats.bad_packets += 1
+        log.warning("natnet: bad command packet from %s: %s", addr, why)
+
+
+__all__ = [
+    "CLOCK_FREQUENCY_HZ",
+    "NAT_FRAMEOFDATA",
+    "FrameSource",
+    "MocapFrame",
+    "NatNetServer",
+    "Pose",
+    "RigidBodyDescription",
+    "ServerInfo",
+    "encode_frame",
+    "encode_model_def",
+    "encode_packet",
+    "encode_server_info",
+    "ned_quat_to_optitrack_xyzw",
+    "ned_to_optitrack",
+    "poses_from_state",
+]
