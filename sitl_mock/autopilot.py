@@ -158,6 +158,10 @@ class Autopilot:
             return False
         old, self.mode = self.mode, new
         self._latch(state, now_s)
+        if event == Event.TAKEOFF_DONE:  # hold at the takeoff altitude, not where the climb stood
+            pos = self._anchor.pos_ned_m.copy()
+            pos[2] = self._takeoff_z_ned_m
+            self._anchor = guidance.Anchor(pos, self._anchor.yaw_rad, now_s)
         if new == Mode.AUTO_TAKEOFF:
             self._takeoff_z_ned_m = float(self.home_ned_m[2]) - self.params["MIS_TAKEOFF_ALT"]
         self.log.add(now_s, EventKind.MODE, new.name, f"{old.name} -> {new.name}: {cause}")

@@ -19,6 +19,8 @@ from sitl_mock.control import Setpoint
 
 LAND_RAMP_BELOW_GROUND_M = 0.3
 """How far below the home plane the landing target keeps descending (pushes onto the ground)."""
+TAKEOFF_ACCEPT_M = 0.1
+"""Takeoff is complete within this altitude error once the climb ramp has ended."""
 
 
 def yaw_from_q(q_wxyz: np.ndarray) -> float:
@@ -62,9 +64,9 @@ def takeoff_setpoint(anchor: Anchor, target_z_ned_m: float, speed_m_s: float, t_
 
 
 def takeoff_done(anchor: Anchor, target_z_ned_m: float, z_ned_m: float, speed_m_s: float, t_s: float) -> bool:
-    """True once the ramp has reached the target and the vehicle is within 0.15 m of it."""
+    """True once the ramp has reached the target and the vehicle is within TAKEOFF_ACCEPT_M of it."""
     ramp_done = float(anchor.pos_ned_m[2]) - speed_m_s * (t_s - anchor.t_s) <= target_z_ned_m
-    return ramp_done and abs(z_ned_m - target_z_ned_m) < 0.15
+    return ramp_done and abs(z_ned_m - target_z_ned_m) < TAKEOFF_ACCEPT_M
 
 
 def land_setpoint(anchor: Anchor, ground_z_ned_m: float, speed_m_s: float, t_s: float) -> Setpoint:

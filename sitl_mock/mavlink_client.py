@@ -12,11 +12,13 @@ retries), :meth:`param_set` / :meth:`param_read`, plus setpoint senders.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
+import socket
 import struct
 from collections import Counter
 from collections.abc import Callable, Sequence
-from typing import Any, cast
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
@@ -43,15 +45,21 @@ def decode_param(value: float, param_type: int) -> float:
     return float(value)
 
 
-class MavlinkClient(asyncio.DatagramProtocol):
-    """See the module docstring. Build with :meth:`open`; ``close()`` when done."""
+class MavlinkClient:
+    """See the module docstring. Build with :meth:`open`; ``close()`` when done.
+
+    The socket is read by a non-blocking reader that drains every queued
+    datagram per event-loop wake-up (asyncio's datagram transport reads one),
+    so a burst (a parameter list, a telemetry frame) is in :attr:`latest`
+    after a single loop iteration.
+    """
 
     def __init__(self, vehicle: Address | None, system_id: int, component_id: int) -> None:
         self.vehicle = vehicle
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
-        self._transport: asyncio.DatagramTransport | None = None
+        self._sock: socket.socket | None = None
         self._waiters: list[tuple[str, Predicate | None, asyncio.Future[Any]]] = []
         self.latest: dict[str, Any] = {}
         self.counts: Counter[str] = Counter()
@@ -73,22 +81,41 @@ class MavlinkClient(asyncio.DatagramProtocol):
         component_id: int = 190,
     ) -> MavlinkClient:
         """Bind ``host:port`` (0: ephemeral); with ``vehicle`` given, talk to it first."""
-        loop = asyncio.get_running_loop()
-        _, proto = await loop.create_datagram_endpoint(
-            lambda: cls(vehicle, system_id, component_id), local_addr=(host, port)
-        )
-        return proto
+        client = cls(vehicle, system_id, component_id)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setblocking(False)
+        try:
+            sock.bind((host, port))
+        except OSError:
+            sock.close()
+            raise
+        name = sock.getsockname()
+        client.local_address = (str(name[0]), int(name[1]))
+        client._sock = sock
+        asyncio.get_running_loop().add_reader(sock.fileno(), client._on_readable)
+        return client
 
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self._transport = cast(asyncio.DatagramTransport, transport)
-        sock = transport.get_extra_info("sockname")
-        self.local_address = (str(sock[0]), int(sock[1]))
+    def _on_readable(self) -> None:
+        sock = self._sock
+        for _ in range(4096):
+            if sock is None:
+                return
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.counts["socket_error"] += 1
+                return
+            self.datagram_received(data, (str(addr[0]), int(addr[1])))
 
     def close(self) -> None:
         """Close the socket and fail pending waits."""
-        if self._transport is not None:
-            self._transport.close()
-            self._transport = None
+        if self._sock is not None:
+            with contextlib.suppress(Exception):
+                asyncio.get_running_loop().remove_reader(self._sock.fileno())
+            self._sock.close()
+            self._sock = None
         for _, _, fut in self._waiters:
             if not fut.done():
                 fut.cancel()
@@ -101,7 +128,13 @@ class MavlinkClient(asyncio.DatagramProtocol):
             msgs = self._parser.parse_buffer(data) or []
         except Exception:
             self.counts["garbage"] += 1
+            self._parser = mavlink.MAVLink(None)
+            self._parser.robust_parsing = True
             return
+        if self._parser.buf_len() > 0:  # a partial frame at a datagram's end is garbage
+            self.counts["garbage"] += 1
+            self._parser = mavlink.MAVLink(None)
+            self._parser.robust_parsing = True
         now = asyncio.get_running_loop().time()
         for msg in msgs:
             kind = msg.get_type()
@@ -138,14 +171,20 @@ class MavlinkClient(asyncio.DatagramProtocol):
 
     def send(self, msg: Any) -> None:
         """Pack and send to the vehicle (dropped while the vehicle is unknown)."""
-        if self._transport is None or self.vehicle is None:
+        if self.vehicle is not None:
+            self._sendto(msg.pack(self.mav))
+
+    def _sendto(self, data: bytes) -> None:
+        if self._sock is None or self.vehicle is None:
             return
-        self._transport.sendto(msg.pack(self.mav), self.vehicle)
+        try:
+            self._sock.sendto(data, self.vehicle)
+        except OSError:  # a full send buffer on loopback: the datagram is lost, as UDP would lose it
+            self.counts["send_error"] += 1
 
     def send_raw(self, data: bytes) -> None:
         """Send raw bytes to the vehicle (for garbage tests)."""
-        if self._transport is not None and self.vehicle is not None:
-            self._transport.sendto(data, self.vehicle)
+        self._sendto(data)
 
     def heartbeat(self) -> None:
         """Send one GCS heartbeat."""

@@ -31,6 +31,14 @@ Address = tuple[str, int]
 MAX_PEERS = 16
 
 
+def _reset_parser(parser: mavlink.MAVLink) -> None:
+    """Drop a parser's partial frame (the fields pymavlink's constructor sets)."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
 @dataclass(frozen=True, slots=True)
 class MavlinkConfig:
     """Where the vehicle listens and whom it talks to (port 0: an ephemeral port)."""
@@ -130,6 +138,11 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
             self._log.count("rx.garbage")
             self._parsers.pop(addr, None)
             return
+        if parser.buf_len() > 0:
+            # A datagram carries whole frames: a partial frame at its end is garbage and
+            # must not swallow the start of the next datagram.
+            self._log.count("rx.garbage")
+            _reset_parser(parser)
         good = False
         for msg in msgs:
             if msg.get_type() in ("BAD_DATA", "UNKNOWN") or msg.get_msgId() < 0:

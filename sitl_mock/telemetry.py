@@ -264,7 +264,7 @@ class TelemetryScheduler:
             self._next_s.pop(msg_id, None)
             return
         self._interval_s[msg_id] = 1.0 / min(rate_hz, MAX_RATE_HZ)
-        self._next_s.setdefault(msg_id, 0.0)
+        self._next_s[msg_id] = 0.0  # a new interval starts with the next frame
 
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL.interval_us: -1 off, else the interval in microseconds."""

@@ -269,6 +269,7 @@ class MockVehicle:
         self._step_request.set()
         async with asyncio.timeout(timeout_s):
             await self._step_done.wait()
+        await asyncio.sleep(0)  # let readers of the last frame's datagrams run before the caller
 
     async def run_for(self, sim_s: float, timeout_s: float = 30.0) -> None:
         """STEPPED clock: advance ``sim_s`` seconds of simulation time."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import AsyncIterator, Mapping, Sequence
+from types import SimpleNamespace
 
 import pytest
 
@@ -80,3 +81,9 @@ async def takeoff_to_offboard(v: MockVehicle, c: MavlinkClient, alt_m: float = 1
     assert (await c.set_mode(6)).result == 0
     assert (await c.arm()).result == 0
     await stream(v, c, 4.0, pos_ned_m=hover)
+
+
+@pytest.fixture
+def fly() -> SimpleNamespace:
+    """The helpers above, for test modules (``fly.stream(...)``, ``fly.takeoff_to_offboard(...)``)."""
+    return SimpleNamespace(stream=stream, takeoff_to_offboard=takeoff_to_offboard, options=stepped_options)
