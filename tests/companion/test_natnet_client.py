@@ -1,4 +1,5 @@
-"""The NatNet client against a NatNet server written here from the SDK's documented layout.
+"""Mocap input: the NatNet client against a NatNet server written here from the SDK's
+documented layout, and (at the end) the ``motioncapture`` adapter.
 
 The server packs NAT_SERVERINFO, NAT_MODELDEF and NAT_FRAMEOFDATA with ``struct`` for
 NatNet 3.1 and 4.1 (with the 4.1 byte counts), including sections the client must skip
@@ -10,8 +11,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import struct
+import sys
+import threading
+import time
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 from typing import Any, cast
 
 import numpy as np
@@ -22,6 +27,12 @@ from hypothesis import strategies as st
 from companion.mocap import natnet_protocol as wire
 from companion.mocap.axes import axis_matrix, quaternion_xyzw_to_ned_wxyz
 from companion.mocap.frames import MocapFrame
+from companion.mocap.motioncapture_adapter import (
+    MotionCaptureAdapter,
+    MotionCaptureAdapterConfig,
+    MotionCaptureUnavailableError,
+    import_motioncapture,
+)
 from companion.mocap.natnet import MocapConnectError, NatNetClient, NatNetClientConfig
 
 
@@ -314,3 +325,79 @@ def test_mutated_frames_parse_or_fail_cleanly(version: tuple[int, int], cut: int
     mutated = bytes(packet[: max(len(packet) - cut, 0)])
     with contextlib.suppress(wire.NatNetParseError):
         wire.parse_frame(wire.split_message(mutated)[1], version)
+
+
+# ---------------------------------------------------------------- motioncapture adapter
+
+
+class FakeMotionCapture:
+    """The binding's surface: waitForNextFrame() blocks, rigidBodies maps names to bodies."""
+
+    def __init__(self, period_s: float = 0.004) -> None:
+        self.period_s = period_s
+        self.rigidBodies: dict[str, Any] = {}
+        self.frames = 0
+        self.calls_off_main_thread = True
+
+    def waitForNextFrame(self) -> None:  # noqa: N802 (the binding's name)
+        self.calls_off_main_thread &= threading.current_thread() is not threading.main_thread()
+        time.sleep(self.period_s)
+        self.frames += 1
+        rot = SimpleNamespace(w=1.0, x=0.0, y=0.0, z=0.0)
+        self.rigidBodies = {
+            "drone": SimpleNamespace(position=np.array([1.0, 2.0, 3.0]), rotation=rot),
+            "load": SimpleNamespace(position=np.array([1.0, 2.0, 2.0 - 0.001 * self.frames]), rotation=rot),
+        }
+
+
+async def test_fake_binding_frames_reach_the_loop() -> None:
+    fake = FakeMotionCapture()
+    module = SimpleNamespace(connect=lambda kind, options: fake)
+    seen: list[int] = []
+    adapter = MotionCaptureAdapter(
+        MotionCaptureAdapterConfig(kind="vicon", options={"hostname": "10.0.0.2"}), module=module,
+        on_frame=lambda f: seen.append(f.frame_number),
+    )
+    await adapter.start()
+    try:
+        first = await adapter.next_frame(2.0)
+        second = await adapter.next_frame(2.0)
+    finally:
+        await adapter.close()
+    assert second.frame_number == first.frame_number + 1 and seen[:2] == [first.frame_number, second.frame_number]
+    assert first.drone is not None and first.load is not None
+    np.testing.assert_allclose(first.drone.pos_ned_m, [1.0, -2.0, -3.0])  # Z-up -> NED
+    np.testing.assert_allclose(first.drone.q_wxyz, [1.0, 0.0, 0.0, 0.0])
+    assert fake.calls_off_main_thread and adapter.stats.malformed == 0
+
+
+async def test_missing_package_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "motioncapture", None)  # import fails
+    with pytest.raises(MotionCaptureUnavailableError, match="pip install motioncapture"):
+        import_motioncapture()
+    adapter = MotionCaptureAdapter(MotionCaptureAdapterConfig(kind="qualisys"))
+    with pytest.raises(MotionCaptureUnavailableError):
+        await adapter.start()
+
+
+def test_adapter_config_errors() -> None:
+    with pytest.raises(ValueError, match=r"mocap\.kind"):
+        MotionCaptureAdapterConfig(kind="kinect")
+    with pytest.raises(ValueError, match="stale_timeout_s"):
+        MotionCaptureAdapterConfig(kind="vrpn", stale_timeout_s=0.0)
+
+
+async def test_real_package_mock_source() -> None:
+    pytest.importorskip("motioncapture")
+    adapter = MotionCaptureAdapter(MotionCaptureAdapterConfig(
+        kind="mock", axes="ned", stale_timeout_s=0.2,
+        options={"rigid_bodies": "drone(1.0,2.0,-3.0,1,0,0,0);load(1.0,2.0,-2.0,1,0,0,0)", "frequency": 200},
+    ))
+    await adapter.start()
+    try:
+        frame = await adapter.next_frame(2.0)
+    finally:
+        await adapter.close()
+    assert frame.drone is not None and frame.load is not None
+    np.testing.assert_allclose(frame.drone.pos_ned_m, [1.0, 2.0, -3.0], atol=1e-6)
+    np.testing.assert_allclose(frame.load.pos_ned_m - frame.drone.pos_ned_m, [0.0, 0.0, 1.0], atol=1e-6)
