@@ -5,10 +5,12 @@
     u = pol.act(obs)                        # (n_obs,) -> (n_act,) float64
 
 ``Policy.act`` runs the 400-300 actor in float32 on buffers allocated once at
-load time: the observation is copied into a preallocated input row and every
-layer writes into its own preallocated output (``np.matmul(..., out=)``,
-in-place ReLU/tanh), so a call allocates nothing but the small float64 result
-it returns (a fresh array of shape (n_act,), safe to keep). The observation
+load time: the observation is copied into a preallocated input vector and
+every hidden layer writes into its own preallocated output (``np.dot(...,
+out=)``, in-place bias and ReLU); the output layer of a one-action policy is
+a dot product and a float64 tanh. A call allocates nothing but the small
+float64 result it returns (a fresh array of shape (n_act,), safe to keep).
+It equals the torch actor to 1e-6 in units of the action limit. The observation
 must be finite and of the manifest's length, else ``ValueError``. The action
 is bounded by ``manifest.action_limit_nd`` by construction (tanh).
 :meth:`Policy.act_batch` evaluates many observations at once (allocating; for
@@ -17,6 +19,7 @@ offline evaluation).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -42,33 +45,40 @@ class Policy:
         self.n_obs = self._w0.shape[0]
         self.n_act = self._w2.shape[1]
         self._limit = np.float32(manifest.action_limit_nd)
-        self._x = np.zeros((1, self.n_obs), dtype=np.float32)
-        self._h0 = np.zeros((1, self._w0.shape[1]), dtype=np.float32)
-        self._h1 = np.zeros((1, self._w1.shape[1]), dtype=np.float32)
-        self._y = np.zeros((1, self.n_act), dtype=np.float32)
+        self._limit_f = float(manifest.action_limit_nd)
+        self._x = np.zeros(self.n_obs, dtype=np.float32)
+        self._h0 = np.zeros(self._w0.shape[1], dtype=np.float32)
+        self._h1 = np.zeros(self._w1.shape[1], dtype=np.float32)
+        self._y = np.zeros(self.n_act, dtype=np.float32)
+        self._w2_col = np.ascontiguousarray(self._w2[:, 0]) if self.n_act == 1 else None
+        self._b2_scalar = float(self._b2[0])
 
     def act(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Action (n_act,) float64, a fresh array, for one observation (n_obs,)."""
         x = self._x
         try:
-            x[0, :] = obs
+            x[:] = obs
         except (ValueError, TypeError) as exc:
             raise ValueError(f"observation must have {self.n_obs} numbers "
                              f"{self.manifest.observation}: {exc}") from exc
-        if not np.isfinite(x).all():
+        total = float(x.sum())
+        if total - total != 0.0:  # inf or nan somewhere
             raise ValueError(f"observation holds a non-finite value: {obs!r}")
-        h0, h1, y = self._h0, self._h1, self._y
-        np.matmul(x, self._w0, out=h0)
-        h0 += self._b0
+        h0, h1 = self._h0, self._h1
+        np.dot(x, self._w0, out=h0)
+        np.add(h0, self._b0, out=h0)
         np.maximum(h0, 0.0, out=h0)
-        np.matmul(h0, self._w1, out=h1)
-        h1 += self._b1
+        np.dot(h0, self._w1, out=h1)
+        np.add(h1, self._b1, out=h1)
         np.maximum(h1, 0.0, out=h1)
-        np.matmul(h1, self._w2, out=y)
-        y += self._b2
+        if self._w2_col is not None:  # one action: a dot product and a scalar tanh
+            pre = float(h1.dot(self._w2_col)) + self._b2_scalar
+            return np.array([math.tanh(pre) * self._limit_f])
+        y = self._y
+        np.dot(h1, self._w2, out=y)
+        np.add(y, self._b2, out=y)
         np.tanh(y, out=y)
-        y *= self._limit
-        return y[0].astype(np.float64)
+        return y.astype(np.float64) * self._limit_f
 
     def act_batch(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Actions (n, n_act) for observations (n, n_obs); allocates (offline evaluation)."""

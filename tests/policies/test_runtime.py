@@ -61,6 +61,25 @@ def test_runtime_matches_torch(random_artifact: tuple[Path, Actor]) -> None:
     assert np.abs(single).max() <= 0.5
 
 
+@pytest.mark.parametrize(("n_act", "limit"), [(1, 30.0), (2, 1.5)])
+def test_runtime_matches_torch_in_units_of_the_limit(tmp_path: Path, n_act: int,
+                                                     limit: float) -> None:
+    torch.manual_seed(n_act)
+    actor = Actor(2, n_act, limit)
+    with torch.no_grad():
+        actor.l3.weight.mul_(60.0)
+    m = dataclasses.replace(_manifest(2, limit), system="pendulum", action_form="torque")
+    save_artifact(tmp_path / "a", m, actor.layers_numpy())
+    pol = load_policy(tmp_path / "a")
+    obs = np.random.default_rng(1).normal(0.0, 2.0, (300, 2)).astype(np.float32)
+    with torch.no_grad():
+        ref = actor(torch.from_numpy(obs)).numpy().astype(np.float64)
+    single = np.stack([pol.act(o) for o in obs])
+    assert single.shape == (300, n_act)
+    np.testing.assert_allclose(single / limit, ref / limit, atol=1e-6, rtol=0)
+    assert np.abs(ref / limit).max() > 0.3
+
+
 def test_act_returns_fresh_arrays(random_artifact: tuple[Path, Actor]) -> None:
     pol = load_policy(random_artifact[0])
     a = pol.act(np.zeros(4))
