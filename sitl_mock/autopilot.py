@@ -59,6 +59,8 @@ OFFBOARD_MIN_RATE_HZ = 2.0
 """PX4: OFFBOARD needs a setpoint stream faster than this, running before the switch."""
 VISION_MIN_RATE_HZ = 20.0
 """External vision counts as a position source (no GNSS) when faster than this ..."""
+GEOFENCE_HOLD_MARGIN_M = 0.3
+"""A geofence Hold stops this far inside the box (so it does not sit on the boundary)."""
 VISION_MAX_AGE_S = 0.2
 """... and its newest sample is younger than this."""
 
@@ -331,8 +333,23 @@ class Autopilot:
         if event is not None:
             self.failsafe = Failsafe("geofence", now_s, True)
             self._apply(event, now_s, state, f"geofence: {action.name}")
+            if self.mode == Mode.AUTO_LOITER:
+                self._anchor = replace(self._anchor, pos_ned_m=self._inside_fence(self._anchor.pos_ned_m))
         elif action == GeofenceAction.TERMINATE:
             self.terminate(now_s, "geofence")
+
+    def _inside_fence(self, pos_ned_m: np.ndarray) -> np.ndarray:
+        """``pos_ned_m`` moved inside the box by GEOFENCE_HOLD_MARGIN_M (where a breach hold stops)."""
+        p, m = self.params, GEOFENCE_HOLD_MARGIN_M
+        home = self.home_ned_m
+        out = np.array(pos_ned_m, dtype=np.float64)
+        for axis, lo, hi in ((0, p["GF_BOX_N_MIN"], p["GF_BOX_N_MAX"]), (1, p["GF_BOX_E_MIN"], p["GF_BOX_E_MAX"])):
+            lo_m, hi_m = (lo + m, hi - m) if hi - lo > 2 * m else ((lo + hi) / 2, (lo + hi) / 2)
+            out[axis] = home[axis] + float(np.clip(out[axis] - home[axis], lo_m, hi_m))
+        ceiling = p["GF_MAX_VER_DIST"]
+        if ceiling > 0.0:
+            out[2] = max(out[2], float(home[2]) - max(ceiling - m, 0.5 * ceiling))
+        return out
 
     def _check_progress(self, now_s: float, state: VehicleState) -> None:
         pos = np.asarray(state.drone_pos_ned_m)
