@@ -27,6 +27,7 @@ from companion.link.base import (
     CommandTimeoutError,
     FlightMode,
     LandedState,
+    Link,
     LinkConfig,
     NoVehicleError,
     SigningKeyError,
@@ -191,6 +192,7 @@ async def settle(predicate: Any, timeout_s: float = 2.0) -> None:
 
 async def test_px4_detection_heartbeat_and_state(px4: tuple[MavlinkLink, FakeVehicle]) -> None:
     link, vehicle = px4
+    assert isinstance(link, Link)
     status = link.status.get()
     assert status.autopilot is AutopilotKind.PX4
     assert status.system_id == 1 and not status.is_armed and link.is_link_alive()
