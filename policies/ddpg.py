@@ -78,6 +78,10 @@ class DDPGConfig:
     """Stop once this many evaluations have succeeded (0: run all steps)."""
     hidden: tuple[int, int] = (400, 300)
     """Hidden widths of actor and critic (paper: 400, 300)."""
+    actor_out_init: float | None = 3e-3
+    """Uniform init half-width of the actor's output layer (DDPG paper: 3e-3, an initial
+    policy near zero); None keeps PyTorch's default, whose initial policy is an active,
+    state-dependent feedback that explores by itself (the swing-up needs that)."""
     torch_threads: int = 1
     """torch intra-op threads (1: reproducible, and fastest when processes share cores)."""
     progress: bool = True
@@ -91,13 +95,14 @@ class Actor(torch.nn.Module):
     """``obs -> 400 -> ReLU -> 300 -> ReLU -> act -> tanh``, scaled to the action limit."""
 
     def __init__(self, obs_dim: int, act_dim: int, action_limit: float,
-                 hidden: tuple[int, int] = (400, 300)) -> None:
+                 hidden: tuple[int, int] = (400, 300), out_init: float | None = 3e-3) -> None:
         super().__init__()
         self.l1 = torch.nn.Linear(obs_dim, hidden[0])
         self.l2 = torch.nn.Linear(hidden[0], hidden[1])
         self.l3 = torch.nn.Linear(hidden[1], act_dim)
-        torch.nn.init.uniform_(self.l3.weight, -3e-3, 3e-3)
-        torch.nn.init.uniform_(self.l3.bias, -3e-3, 3e-3)
+        if out_init is not None:
+            torch.nn.init.uniform_(self.l3.weight, -out_init, out_init)
+            torch.nn.init.uniform_(self.l3.bias, -out_init, out_init)
         self.action_limit = float(action_limit)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -180,7 +185,8 @@ class DDPGAgent:
     def __init__(self, env: BatchEnv, cfg: DDPGConfig) -> None:
         self.cfg = cfg
         self.k = env.actor_obs_dim
-        self.actor = Actor(env.actor_obs_dim, env.act_dim, env.action_limit, cfg.hidden)
+        self.actor = Actor(env.actor_obs_dim, env.act_dim, env.action_limit, cfg.hidden,
+                           cfg.actor_out_init)
         self.critic = Critic(env.obs_dim, env.act_dim, cfg.hidden)
         self.actor_t = copy.deepcopy(self.actor)
         self.critic_t = copy.deepcopy(self.critic)

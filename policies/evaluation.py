@@ -23,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.envs.pendulum import pendulum_observation
 from policies.envs.slung_load import SlungLoadBatchEnv, SlungLoadEnvConfig
 from policies.homogeneity import ActionForm, PendulumHomogeneity, itae, wrap_angle
 from policies.models import G_M_S2, PendulumParams, pendulum_rhs, rk4_step
@@ -58,6 +59,8 @@ class PolicySpec:
     """Normalized sample period (homogeneous policies)."""
     sample_period_s: float | None = None
     """Fixed physical period (baselines)."""
+    observation: tuple[str, ...] = ("theta", "theta_rate_nd")
+    """Observation layout (pendulum: see :func:`policies.envs.pendulum.pendulum_observation`)."""
     action_form: str = "torque"
     variant: str = "homogeneous"
     """Slung load: homogeneous | plain | dr (which observation layout the policy expects)."""
@@ -101,13 +104,11 @@ def pendulum_rollout(spec: PolicySpec, masses_kg: Sequence[float], length_m: flo
     x = np.zeros((n, 2))
     x[:, 0] = theta0_rad
     params = PendulumParams(m_kg=m, l_m=length_m)
-    obs = np.zeros((n, 2), dtype=np.float32)
     thetas = np.zeros((steps + 1, n))
     thetas[0] = wrap_angle(x[:, 0])
     peak = np.zeros(n)
     for k in range(steps):
-        obs[:, 0] = wrap_angle(x[:, 0])
-        obs[:, 1] = x[:, 1] / zeta if spec.homogeneous else x[:, 1]
+        obs = pendulum_observation(x, spec.observation, zeta)
         u_nd = np.clip(spec.act(obs)[:, 0], -lim_nd, lim_nd)
         u = u_nd * scale
         peak = np.maximum(peak, np.abs(u))
@@ -231,7 +232,8 @@ def spec_from_policy(pol: Policy) -> PolicySpec:
     m = pol.manifest
     return PolicySpec(act=pol.act_batch, homogeneous=m.homogeneous,
                       action_limit_nd=m.action_limit_nd, dt_tau=m.dt_tau,
-                      sample_period_s=m.sample_period_s, action_form=m.action_form,
+                      sample_period_s=m.sample_period_s, observation=m.observation,
+                      action_form=m.action_form,
                       variant="homogeneous" if m.homogeneous else "plain")
 
 

@@ -52,6 +52,12 @@ def _frozen(a: Array) -> Array:
     return out
 
 
+def _seal(a: Array) -> Array:
+    """Make a freshly computed array read-only without copying it."""
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True, slots=True)
 class RlsState:
     """State of a recursive least-squares estimator with ``n`` parameters.
@@ -63,7 +69,9 @@ class RlsState:
     cov:
         Covariance ``P``, shape (n, n), symmetric positive semi-definite.
     cov_max_chol:
-        Lower Cholesky factor of the covariance bound ``P_max``, shape (n, n).
+        Lower Cholesky factor ``C`` of the covariance bound ``P_max = C C^T``, shape (n, n).
+    cov_max_whiten:
+        Its inverse ``C^-1``, shape (n, n).
     n_updates:
         Number of updates applied since :func:`rls_init`.
     last_error:
@@ -73,6 +81,7 @@ class RlsState:
     theta: Array
     cov: Array
     cov_max_chol: Array
+    cov_max_whiten: Array
     n_updates: int = 0
     last_error: float = 0.0
 
@@ -96,7 +105,7 @@ def _finite_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> Array:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite, got {arr!r}")
     return arr
 
@@ -141,21 +150,29 @@ def rls_init(
     cov = _spd("cov0", cov0, n)
     bound = cov if cov_max is None else _spd("cov_max", cov_max, n)
     chol = np.asarray(np.linalg.cholesky(bound), dtype=np.float64)
-    return RlsState(theta=_frozen(theta), cov=_frozen(cov), cov_max_chol=_frozen(chol))
+    whiten = np.asarray(np.linalg.inv(chol), dtype=np.float64)
+    return RlsState(
+        theta=_frozen(theta),
+        cov=_frozen(cov),
+        cov_max_chol=_frozen(chol),
+        cov_max_whiten=_frozen(whiten),
+    )
 
 
-def _clamp_cov(cov: Array, chol: Array) -> Array:
-    """Project ``cov`` onto ``{P : 0 <= P <= C C^T}`` in the metric of the bound."""
-    white = np.linalg.solve(chol, np.linalg.solve(chol, cov).T)  # C^-1 P C^-T (symmetric)
+def _clamp_cov(cov: Array, chol: Array, whiten: Array) -> Array:
+    """Project ``cov`` onto ``{P : 0 <= P <= C C^T}`` in the metric of the bound.
+
+    ``whiten`` is ``C^-1``; in whitened coordinates the bound is the identity.
+    """
+    white = whiten @ cov @ whiten.T
     white = 0.5 * (white + white.T)
-    # Cheap sufficient test first: every Gershgorin disc inside [0, 1 + tol].
-    radius = np.sum(np.abs(white), axis=1) - np.abs(np.diag(white))
-    diag = np.diag(white)
-    if np.all(diag + radius <= 1.0 + _BOUND_TOL) and np.all(diag - radius >= 0.0):
+    n = white.shape[0]
+    try:  # fast path: I - white positive definite means every eigenvalue is below 1
+        np.linalg.cholesky((1.0 + _BOUND_TOL) * np.eye(n) - white)
         return cov
+    except np.linalg.LinAlgError:
+        pass
     w, v = np.linalg.eigh(white)
-    if w[-1] <= 1.0 + _BOUND_TOL and w[0] >= 0.0:
-        return cov
     w = np.clip(w, 0.0, 1.0)
     clamped = chol @ (v * w) @ v.T @ chol.T
     return np.asarray(0.5 * (clamped + clamped.T), dtype=np.float64)
@@ -186,15 +203,16 @@ def rls_update(state: RlsState, phi: ArrayLike, y: float, forgetting: float) -> 
     theta = state.theta + gain * error
     cov = (p - np.outer(p_phi, p_phi) / denom) / lam
     cov = 0.5 * (cov + cov.T)
-    cov = _clamp_cov(cov, state.cov_max_chol)
-    if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(cov))):
+    cov = _clamp_cov(cov, state.cov_max_chol, state.cov_max_whiten)
+    if not (np.isfinite(theta).all() and np.isfinite(cov).all()):
         raise ValueError(
             f"rls update overflowed (phi={ph!r}, y={yv!r}); the inputs are badly scaled"
         )
     return RlsState(
-        theta=_frozen(theta),
-        cov=_frozen(cov),
+        theta=_seal(theta),
+        cov=_seal(cov) if cov is not state.cov else cov,
         cov_max_chol=state.cov_max_chol,
+        cov_max_whiten=state.cov_max_whiten,
         n_updates=state.n_updates + 1,
         last_error=error,
     )

@@ -69,14 +69,14 @@ def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
 
 
 def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
-    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=args.n_envs, domain_randomization=dr))
-    # the swing-up's returns reach -4000: scaled by 0.01 the critic's targets are O(1) and
-    # it need not spend its first thousands of updates growing its output layer
-    cfg = _cfg(args, 400_000, 400 * args.n_envs, reward_scale=0.01)
+    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=args.n_envs, domain_randomization=dr,
+                                             trig_observation=not args.angle_obs))
+    cfg = replace(_cfg(args, 400_000, 400 * args.n_envs), actor_out_init=None)
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
         return PolicySpec(act=act, homogeneous=not dr, action_limit_nd=env.action_limit,
-                          dt_tau=0.05, sample_period_s=0.05 if dr else None)
+                          dt_tau=0.05, sample_period_s=0.05 if dr else None,
+                          observation=env.observation_names)
 
     if dr:
         cases = [(0.5, 6.0, 30.0), (1.5, 7.0, 30.0), (2.5, 8.0, 30.0), (0.5, 8.0, 30.0),

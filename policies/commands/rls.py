@@ -226,7 +226,7 @@ def _json_default(obj: Any) -> Any:
 
 
 def _run_cable(args: argparse.Namespace, console: Console) -> int:
-    from policies.cable import CableSwingConfig, run_cable_experiment
+    from policies.cable_sim import CableSwingConfig, run_cable_experiment
 
     try:
         cfg = CableSwingConfig(

@@ -39,11 +39,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="gradient updates per environment transition")
     p.add_argument("--batch-size", type=int, default=256)
     p.add_argument("--reward-scale", type=float, default=None,
-                   help="multiplies rewards inside the critic (default: 0.01 pendulum, 1 slung load)")
+                   help="multiplies rewards inside the critic (default 1)")
     p.add_argument("--eval-every", type=int, default=None, help="transitions between evaluations")
     p.add_argument("--stop-after-successes", type=int, default=0)
     p.add_argument("--lag-tau-max", type=float, default=None,
                    help="accel form: max normalized action-lag time constant (default 0.3)")
+    p.add_argument("--angle-obs", action="store_true",
+                   help="pendulum: observe the wrapped angle instead of its cos and sin")
     p.add_argument("--out", type=Path, required=True, help="artifact directory")
     p.add_argument("--checkpoint-dir", type=Path, default=None)
     p.add_argument("--no-progress", action="store_true")

@@ -53,6 +53,24 @@ class PendulumEnvConfig:
     """Half-width of a uniform perturbation of the initial angle (0: exactly hanging)."""
     init_rate_noise: float = 0.0
     """Half-width of a uniform perturbation of the initial rate (observation units)."""
+    trig_observation: bool = False
+    """Observe ``[cos theta, sin theta, rate]`` instead of ``[theta, rate]`` (no jump at the
+    hanging position, where the wrapped angle flips between -pi and pi)."""
+
+
+def pendulum_observation(x: F64, names: tuple[str, ...], zeta: float | F64 = 1.0) -> F32:
+    """Observation (n, len(names)) of states ``[theta, theta_dot]`` (n, 2).
+
+    Names: ``theta`` (wrapped), ``cos_theta``, ``sin_theta``, ``theta_rate_nd``
+    (``theta_dot / zeta``, Theorem 1's z2) and ``theta_rate_rad_s``.
+    """
+    cols = {"theta": lambda: wrap_angle(x[:, 0]), "cos_theta": lambda: np.cos(x[:, 0]),
+            "sin_theta": lambda: np.sin(x[:, 0]), "theta_rate_nd": lambda: x[:, 1] / zeta,
+            "theta_rate_rad_s": lambda: x[:, 1]}
+    try:
+        return np.stack([cols[n]() for n in names], axis=1).astype(np.float32)
+    except KeyError as exc:
+        raise ValueError(f"unknown pendulum observation {exc.args[0]!r}") from exc
 
 
 class PendulumBatchEnv:
@@ -68,12 +86,12 @@ class PendulumBatchEnv:
         self.action_limit = float(config.torque_limit)
         self.horizon = config.horizon
         dr = config.domain_randomization
-        self.observation_names: tuple[str, ...] = (
-            ("theta", "theta_rate_rad_s") if dr else ("theta", "theta_rate_nd")
-        )
-        self.actor_obs_dim = 2
+        angle = ("cos_theta", "sin_theta") if config.trig_observation else ("theta",)
+        rate = "theta_rate_rad_s" if dr else "theta_rate_nd"
+        self.observation_names: tuple[str, ...] = (*angle, rate)
+        self.actor_obs_dim = len(self.observation_names)
         # critic-only features under DR: the episode's mass and length (normalized to ~1)
-        self.obs_dim = 4 if dr else 2
+        self.obs_dim = self.actor_obs_dim + (2 if dr else 0)
         self._x: F64 = np.zeros((self.n_envs, 2))
         self._m: F64 = np.ones(self.n_envs)
         self._l: F64 = np.full(self.n_envs, G_M_S2)
@@ -103,11 +121,11 @@ class PendulumBatchEnv:
         self._l = np.broadcast_to(np.asarray(l_m, dtype=np.float64), (self.n_envs,)).copy()
 
     def _observe(self) -> F32:
-        self._obs[:, 0] = wrap_angle(self._x[:, 0])
-        self._obs[:, 1] = self._x[:, 1]
+        k = self.actor_obs_dim
+        self._obs[:, :k] = pendulum_observation(self._x, self.observation_names)
         if self.config.domain_randomization:
-            self._obs[:, 2] = self._m
-            self._obs[:, 3] = self._l / 7.0
+            self._obs[:, k] = self._m
+            self._obs[:, k + 1] = self._l / 7.0
         return self._obs.copy()
 
     def step(self, action: F64 | F32) -> tuple[F32, F64]:
@@ -118,6 +136,6 @@ class PendulumBatchEnv:
         self._x = rk4_step(pendulum_rhs, self._x, u, self.config.dt, params, self.config.substeps)
         self.t += 1
         obs = self._observe()
-        th, thd = obs[:, 0].astype(np.float64), self._x[:, 1]
+        th, thd = wrap_angle(self._x[:, 0]), self._x[:, 1]
         reward = -(th**2 + 0.1 * thd**2 + 0.0001 * u**2)
         return obs, reward
