@@ -14,7 +14,10 @@ with a seed. What differs is what paces the frames:
   ``time_boot_ms`` equal to the frame's timestamp. If the peer stays silent past
   the bound the vehicle *free-runs* (advances without waiting) until setpoints
   come back, so offboard-loss failsafes still fire quickly in simulation time.
-  ``free_run_max_rtf`` optionally caps the free-running speed.
+  ``free_run_max_rtf`` optionally caps the free-running speed. Before frame 1
+  the vehicle may wait (``lockstep_first_timeout_s``) for a peer to appear:
+  the peer's first setpoint (its hello) starts the simulation, so a run that
+  starts with its peer repeats exactly.
 * ``STEPPED``: the caller advances the simulation (``MockVehicle.step``); used by
   tests and the physics-only benchmark.
 """
@@ -43,6 +46,7 @@ class ClockConfig:
     mode: ClockMode = ClockMode.REALTIME
     speed_factor: float = 1.0
     lockstep_timeout_s: float = 0.5
+    lockstep_first_timeout_s: float | None = None
     free_run_max_rtf: float | None = None
     max_lag_s: float = 0.25
 
@@ -119,6 +123,19 @@ class Pacer:
             await asyncio.sleep(-lag_s)
         else:
             await asyncio.sleep(0)
+
+    async def wait_first_peer(self) -> None:
+        """LOCKSTEP with ``lockstep_first_timeout_s``: wait (bounded) for a first setpoint."""
+        bound_s = self.cfg.lockstep_first_timeout_s
+        if self.cfg.mode != ClockMode.LOCKSTEP or bound_s is None:
+            return
+        try:
+            async with asyncio.timeout(bound_s):
+                await self._answer.wait()
+        except TimeoutError:
+            self.timeouts += 1
+            self.is_free_running = True
+        self._answer.clear()
 
     async def after_frame(self, sim_s: float) -> None:
         """Wait as the mode says before the frame after ``sim_s`` is computed."""

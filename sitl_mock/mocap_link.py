@@ -4,9 +4,10 @@ This module owns how the composed vehicle drives :mod:`sitl_mock.natnet`'s
 server: where it listens (command port) and where frames go (data port),
 whether mocap is emitted at all, and the frozen / dropped faults set by the
 run-time fault API or the vehicle file's schedule. A frozen tracker repeats
-the last poses it sent (with fresh frame numbers and timestamps); a dropped
-one sends nothing. Noise, latency, dropouts and lost frames of a healthy
-tracker are the emitter's own (``mocap`` section of the vehicle file).
+the last poses it sent (the emitter's ``frozen``: fresh frame numbers and
+timestamps, same poses); a dropped one sends nothing. Noise, latency,
+dropouts and lost frames of a healthy tracker are the emitter's own
+(``mocap`` section of the vehicle file).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl_mock.natnet import NatNetServer
 from sitl_mock.physics import PhysicsState
 from sitl_mock.vehicle_config import VehicleConfig
 
@@ -42,8 +44,7 @@ class MocapOutput:
         self.is_dropped = False
         self.schedule_frozen = False
         self.schedule_dropped = False
-        self._server: object | None = None
-        self._frozen_state: PhysicsState | None = None
+        self._server: NatNetServer | None = None
         self.frames_sent = 0
         self.frames_withheld = 0
 
@@ -51,8 +52,6 @@ class MocapOutput:
         """Start the NatNet server (if enabled)."""
         if not self.link.enabled:
             return
-        from sitl_mock.natnet import NatNetServer
-
         server = NatNetServer(self.cfg, self._rng)
         await server.start(self.link.host, self.link.command_port, self.link.data_port_target)
         self._server = server
@@ -60,7 +59,7 @@ class MocapOutput:
     def close(self) -> None:
         """Close the server's sockets (idempotent)."""
         if self._server is not None:
-            self._server.close()  # type: ignore[attr-defined]
+            self._server.close()
             self._server = None
 
     @property
@@ -68,14 +67,14 @@ class MocapOutput:
         """The NatNet command socket's bound address."""
         if self._server is None:
             raise RuntimeError("mocap is disabled")
-        return self._server.command_address  # type: ignore[attr-defined, no-any-return]
+        return self._server.command_address
 
     @property
     def data_address(self) -> Address | None:
         """Where frames are sent (None until a target is known)."""
         if self._server is None:
             return None
-        return self._server.data_address  # type: ignore[attr-defined, no-any-return]
+        return self._server.data_address
 
     def emit(self, frame: int, t_s: float, state: PhysicsState) -> None:
         """Send frame ``frame`` at simulation time ``t_s`` (or withhold it under a fault)."""
@@ -84,11 +83,6 @@ class MocapOutput:
         if self.is_dropped or self.schedule_dropped:
             self.frames_withheld += 1
             return
-        if self.is_frozen or self.schedule_frozen:
-            if self._frozen_state is None:
-                self._frozen_state = state
-            state = self._frozen_state
-        else:
-            self._frozen_state = None
-        self._server.send_frame(frame, t_s, state)  # type: ignore[attr-defined]
-        self.frames_sent += 1
+        self._server.frozen = self.is_frozen or self.schedule_frozen
+        if self._server.send_frame(frame, t_s, state):
+            self.frames_sent += 1

@@ -350,6 +350,7 @@ class MockVehicle:
         pacer = self._pacer
         stepped = self.options.clock.mode == ClockMode.STEPPED
         self.server.send_telemetry(0.0)
+        await pacer.wait_first_peer()
         while not self._stop.is_set():
             if stepped:
                 if self._step_budget <= 0:

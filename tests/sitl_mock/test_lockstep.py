@@ -1,0 +1,85 @@
+"""Lockstep clock: one setpoint per mocap frame, exact repeatability, free-running when the peer is silent."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_mock.clock import ClockConfig, ClockMode
+from sitl_mock.events import EventKind
+from sitl_mock.mavlink_client import MavlinkClient
+from sitl_mock.mavlink_io import MavlinkConfig
+from sitl_mock.mocap_link import MocapLinkConfig
+from sitl_mock.peer import LockstepPeer
+from sitl_mock.vehicle import MockVehicle, VehicleOptions
+from sitl_mock.vehicle_config import VehicleConfig
+
+pytestmark = pytest.mark.timeout(90)
+
+LAST_ANSWERED = 600  # frames (2.4 s at 250 Hz)
+
+
+def gusty() -> VehicleConfig:
+    cfg = VehicleConfig.default()
+    return dataclasses.replace(cfg, wind=dataclasses.replace(cfg.wind, enabled=True, gust_std_m_s=0.5))
+
+
+def options(seed: int) -> VehicleOptions:
+    return VehicleOptions(
+        vehicle=gusty(),
+        mavlink=MavlinkConfig(bind_port=0, target_port=None),
+        mocap=MocapLinkConfig(command_port=0, data_port_target=None),
+        clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.05, lockstep_first_timeout_s=10.0),
+        seed=seed,
+        params={"COM_FAIL_ACT_T": 0.5, "COM_OBL_RC_ACT": 4},
+    )
+
+
+def answer(frame: int, c: MavlinkClient) -> None:
+    """Hover at 1 m; OFFBOARD at frame 20, arm at frame 21; silent after LAST_ANSWERED."""
+    if frame > LAST_ANSWERED:
+        return
+    if frame == 20:
+        c.send(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
+    if frame == 21:
+        c.send(mavlink.MAVLink_command_long_message(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+    c.position_target(frame * 4, (0.2, 0.0, -1.0))
+
+
+async def fly(seed: int) -> tuple[list[np.ndarray], MockVehicle]:
+    trace: list[np.ndarray] = []
+    async with MockVehicle.start(options(seed)) as v:
+        v.add_frame_listener(lambda k, s: trace.append(np.concatenate([s.drone_pos_ned_m, s.load_pos_ned_m])))
+        client = await MavlinkClient.open(v.mavlink_address)
+        peer = await LockstepPeer.open(v.natnet_command_address, client, answer)
+        client.position_target(0, (0.0, 0.0, 0.0))  # the peer's hello releases frame 1
+        try:
+            assert await v.wait_until(lambda v: v.events.first(EventKind.FAILSAFE, "action.land") is not None, 30.0)
+        finally:
+            peer.close()
+            client.close()
+        return trace[:LAST_ANSWERED], v
+
+
+async def test_lockstep_repeats_exactly_and_free_runs_when_silent() -> None:
+    trace_a, v = await fly(seed=3)
+    stats = v.clock_stats
+    assert stats.answered >= LAST_ANSWERED - 1  # every frame up to the last answered one
+    assert stats.timeouts == 1 and stats.free_run_frames > 0
+    assert v.events.counters["setpoint.accepted"] == LAST_ANSWERED + 1
+    assert v.events.first(EventKind.MODE, "OFFBOARD") is not None and v.events.first(EventKind.ARM) is not None
+    lost = v.events.first(EventKind.FAILSAFE, "offboard")
+    assert lost is not None
+    assert lost.t_s == pytest.approx(LAST_ANSWERED * v.dt_s + 1.0, abs=2 * v.dt_s)  # COM_OF_LOSS_T in sim time
+    assert trace_a[-1][2] < -0.5  # it flew
+
+    trace_b, _ = await fly(seed=3)
+    np.testing.assert_array_equal(np.array(trace_a), np.array(trace_b))
+    trace_c, _ = await fly(seed=4)
+    assert not np.array_equal(np.array(trace_a), np.array(trace_c))  # the gusts come from the seed
