@@ -66,6 +66,7 @@ from sitl_mock.geometry import (
     q_body_z_ned,
     q_from_euler,
     q_limit_tilt,
+    q_normalize,
     q_slerp,
 )
 from sitl_mock.vehicle_config import VehicleConfig
@@ -94,12 +95,19 @@ class AttitudeCommand:
     thrust_nd: float
 
     def __post_init__(self) -> None:
-        q = as_quat(self.q_wxyz)
+        q_in = self.q_wxyz
+        # a 4-tuple of floats (the controller's output) skips numpy's conversion
+        q = q_normalize(q_in) if type(q_in) is tuple and len(q_in) == 4 else as_quat(q_in)
         thrust = float(self.thrust_nd)
         if not math.isfinite(thrust):
             raise ValueError(f"thrust_nd must be finite, got {self.thrust_nd!r}")
         object.__setattr__(self, "q_wxyz", np.array(q))
         object.__setattr__(self, "thrust_nd", thrust)
+
+    @staticmethod
+    def from_tuple(q_wxyz: Quat, thrust_nd: float) -> AttitudeCommand:
+        """From a ``(w, x, y, z)`` float tuple (the fast path the controller takes)."""
+        return AttitudeCommand(q_wxyz, thrust_nd)  # type: ignore[arg-type]
 
     @staticmethod
     def level(thrust_nd: float = 0.0, yaw_rad: float = 0.0) -> AttitudeCommand:
@@ -338,7 +346,7 @@ class SlungLoadPhysics:
             y0 = (*pd, 0.0, 0.0, 0.0, *pl, *vl)
             taut0, k0 = self._taut_mode(y0, f, wind, False, ldot)
             if k0 is None:
-                k0 = self._deriv(y0, f, wind, taut0, False, ldot)
+                k0 = self._deriv(y0, None, 0.0, f, wind, taut0, False, ldot)
             if k0[5] >= 0.0:
                 fixed = True
         self._landed = fixed and not self._drone_held
@@ -350,12 +358,12 @@ class SlungLoadPhysics:
         taut, k1 = self._taut_mode(y, f, wind, fixed, ldot)
         # RK4
         if k1 is None:
-            k1 = self._deriv(y, f, wind, taut, fixed, ldot)
+            k1 = self._deriv(y, None, 0.0, f, wind, taut, fixed, ldot)
         tension_start = self._last_tension
         hh = 0.5 * h
-        k2 = self._deriv([a + hh * b for a, b in zip(y, k1, strict=True)], f, wind, taut, fixed, ldot)
-        k3 = self._deriv([a + hh * b for a, b in zip(y, k2, strict=True)], f, wind, taut, fixed, ldot)
-        k4 = self._deriv([a + h * b for a, b in zip(y, k3, strict=True)], f, wind, taut, fixed, ldot)
+        k2 = self._deriv(y, k1, hh, f, wind, taut, fixed, ldot)
+        k3 = self._deriv(y, k2, hh, f, wind, taut, fixed, ldot)
+        k4 = self._deriv(y, k3, h, f, wind, taut, fixed, ldot)
         h6 = h / 6.0
         yn = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
         self._tension_n = tension_start
@@ -383,30 +391,51 @@ class SlungLoadPhysics:
         vr = (dx * (y[9] - y[3]) + dy * (y[10] - y[4]) + dz * (y[11] - y[5])) / r
         if vr < ldot - _VR_TOL_M_S:
             return False, None
-        k = self._deriv(y, f, wind, True, fixed, ldot)
+        k = self._deriv(y, None, 0.0, f, wind, True, fixed, ldot)
         if self._last_tension > self._tension_min:
             return True, k
         return False, None
 
     def _deriv(
-        self, y: Sequence[float], f: Vec3, wind: Vec3, taut: bool, fixed: bool, ldot: float
+        self,
+        y: Sequence[float],
+        k: Sequence[float] | None,
+        c: float,
+        f: Vec3,
+        wind: Vec3,
+        taut: bool,
+        fixed: bool,
+        ldot: float,
     ) -> tuple[float, ...]:
-        """d/dt of ``(p_d, v_d, p_l, v_l)``; stores the tension in ``_last_tension``."""
+        """d/dt of ``(p_d, v_d, p_l, v_l)`` at the RK4 stage ``y + c k`` (``k`` None: at ``y``).
+
+        Stores the tension in ``_last_tension``. Only the velocities, the cable
+        vector and the load's height enter, so only those are formed.
+        """
         M, m, g = self._M, self._m, self._g
-        vdx, vdy, vdz = y[3], y[4], y[5]
-        vlx, vly, vlz = y[9], y[10], y[11]
+        if k is None:
+            vdx, vdy, vdz = y[3], y[4], y[5]
+            vlx, vly, vlz = y[9], y[10], y[11]
+            dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
+            plz = y[8]
+        else:
+            vdx, vdy, vdz = y[3] + c * k[3], y[4] + c * k[4], y[5] + c * k[5]
+            vlx, vly, vlz = y[9] + c * k[9], y[10] + c * k[10], y[11] + c * k[11]
+            dx = y[6] - y[0] + c * (k[6] - k[0])
+            dy = y[7] - y[1] + c * (k[7] - k[1])
+            dz = y[8] - y[2] + c * (k[8] - k[2])
+            plz = y[8] + c * k[8]
         # drone forces: thrust, gravity, drag on the air-relative velocity
         rx, ry, rz = vdx - wind[0], vdy - wind[1], vdz - wind[2]
-        c = self._kl_d + self._kq_d * math.sqrt(rx * rx + ry * ry + rz * rz)
-        fdx, fdy, fdz = f[0] - c * rx, f[1] - c * ry, f[2] + M * g - c * rz
+        cd = self._kl_d + self._kq_d * math.sqrt(rx * rx + ry * ry + rz * rz)
+        fdx, fdy, fdz = f[0] - cd * rx, f[1] - cd * ry, f[2] + M * g - cd * rz
         # load forces: gravity, drag
         rx, ry, rz = vlx - wind[0], vly - wind[1], vlz - wind[2]
-        c = self._kq_l * math.sqrt(rx * rx + ry * ry + rz * rz)
-        flx, fly, flz = -c * rx, -c * ry, m * g - c * rz
+        cd = self._kq_l * math.sqrt(rx * rx + ry * ry + rz * rz)
+        flx, fly, flz = -cd * rx, -cd * ry, m * g - cd * rz
         tension = 0.0
         nx = ny = nz = 0.0
         if taut:
-            dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             nx, ny, nz = dx / r, dy / r, dz / r
             wx, wy, wz = vlx - vdx, vly - vdy, vlz - vdz
@@ -418,7 +447,8 @@ class SlungLoadPhysics:
                 tension = mu_r * (
                     nx * (flx / m - fdx / M) + ny * (fly / m - fdy / M) + nz * (flz / m - fdz / M) + v2
                 )
-            tension = max(tension, 0.0)
+            if tension < 0.0:
+                tension = 0.0
         self._last_tension = tension
         if fixed:
             adx = ady = adz = 0.0
@@ -430,7 +460,7 @@ class SlungLoadPhysics:
         alx = (flx - tension * nx) / m
         aly = (fly - tension * ny) / m
         alz = (flz - tension * nz) / m
-        if y[8] >= -_GROUND_TOL_M and alz > 0.0:  # the ground holds the load up
+        if plz >= -_GROUND_TOL_M and alz > 0.0:  # the ground holds the load up
             alz = 0.0
         return (vdx, vdy, vdz, adx, ady, adz, vlx, vly, vlz, alx, aly, alz)
 
