@@ -1,0 +1,61 @@
+"""DDPG smoke test: a few thousand steps, deterministic with a seed, the critic's loss falls."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from policies.ddpg import Actor, Critic, DDPGConfig, ReplayBuffer, train
+from policies.envs import PendulumBatchEnv, PendulumEnvConfig
+from policies.evaluation import EvalResult
+
+
+def _run(seed: int) -> tuple[list[float], dict[str, np.ndarray], list[EvalResult]]:
+    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=8, horizon=100))
+    cfg = DDPGConfig(seed=seed, total_env_steps=3200, learning_starts=800, batch_size=64,
+                     updates_per_env_step=0.25, eval_every_env_steps=1600, progress=False)
+    seen: list[EvalResult] = []
+
+    def evaluate(act):  # type: ignore[no-untyped-def]
+        obs = np.array([[np.pi, 0.0], [0.1, 0.0]], dtype=np.float32)
+        res = EvalResult(success=False, score=-float(np.abs(act(obs)).sum()))
+        seen.append(res)
+        return res
+
+    res = train(env, cfg, evaluate=evaluate)
+    assert res.env_steps == 3200 and abs(res.updates - 600) <= 8
+    return res.critic_losses, res.actor.layers_numpy(), seen
+
+
+def test_train_is_deterministic_and_the_critic_learns() -> None:
+    losses_a, w_a, evals = _run(5)
+    losses_b, w_b, _ = _run(5)
+    assert losses_a == losses_b
+    for k in w_a:
+        np.testing.assert_array_equal(w_a[k], w_b[k])
+    assert len(evals) == 2
+    early, late = np.mean(losses_a[:50]), np.mean(losses_a[-50:])
+    assert late < 0.5 * early, (early, late)
+
+
+def test_networks_have_the_papers_shapes() -> None:
+    actor, critic = Actor(4, 1, 0.5), Critic(7, 1)
+    assert [tuple(p.shape) for p in actor.parameters()] == [
+        (400, 4), (400,), (300, 400), (300,), (1, 300), (1,)]
+    assert tuple(critic.a1.weight.shape) == (300, 1)
+    assert tuple(critic.o2.weight.shape) == (300, 400)
+    out = actor(torch.full((3, 4), 100.0))
+    assert float(out.abs().max()) <= 0.5 + 1e-6
+    assert tuple(critic(torch.zeros(3, 7), torch.zeros(3, 1)).shape) == (3, 1)
+
+
+def test_replay_buffer_wraps() -> None:
+    buf = ReplayBuffer(5, 2, 1)
+    for i in range(3):
+        n = 2
+        o = np.full((n, 2), i, dtype=np.float32)
+        buf.add_batch(o, np.zeros((n, 1)), np.full(n, float(i)), o, np.ones(n))
+    assert buf.size == 5
+    assert sorted(buf.rew[:, 0].tolist()) == [0.0, 1.0, 1.0, 2.0, 2.0]
+    batch = buf.sample(np.random.default_rng(0), 4)
+    assert tuple(batch[0].shape) == (4, 2) and batch[0].dtype == torch.float32
