@@ -33,7 +33,7 @@ def _physics_only(cfg: VehicleConfig, n: int, dt_s: float) -> float:
 def _closed_loop(cfg: VehicleConfig, n: int, dt_s: float) -> float:
     ph = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -2.0)))
     ctl = CascadedController(cfg)
-    sps = [Setpoint(pos_ned_m=(0.5 * math.sin(k / 40.0), 0.0, -2.0)) for k in range(256)]
+    sps = [Setpoint(pos_ned_m=np.array([0.5 * math.sin(k / 40.0), 0.0, -2.0])) for k in range(256)]
     s = ph.state
     t0 = time.perf_counter()
     for k in range(n):

@@ -97,7 +97,7 @@ class AttitudeCommand:
     def __post_init__(self) -> None:
         q_in = self.q_wxyz
         # a 4-tuple of floats (the controller's output) skips numpy's conversion
-        q = q_normalize(q_in) if type(q_in) is tuple and len(q_in) == 4 else as_quat(q_in)
+        q = q_normalize(q_in) if isinstance(q_in, tuple) and len(q_in) == 4 else as_quat(q_in)
         thrust = float(self.thrust_nd)
         if not math.isfinite(thrust):
             raise ValueError(f"thrust_nd must be finite, got {self.thrust_nd!r}")
