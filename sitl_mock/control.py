@@ -225,9 +225,12 @@ class CascadedController:
             ey -= arw * (ay - apy)
         if not state.landed:
             lim = gn.vel_int_limit_m_s2
-            for i, (e, ki) in enumerate(((ex, gn.xy_vel_i_acc), (ey, gn.xy_vel_i_acc), (ez, gn.z_vel_i_acc))):
-                if e == e:
-                    vi[i] = min(max(vi[i] + ki * e * dt_s, -lim), lim)
+            if ex == ex:  # not NaN
+                vi[0] = _clip(vi[0] + gn.xy_vel_i_acc * ex * dt_s, lim)
+            if ey == ey:
+                vi[1] = _clip(vi[1] + gn.xy_vel_i_acc * ey * dt_s, lim)
+            if ez == ez:
+                vi[2] = _clip(vi[2] + gn.z_vel_i_acc * ez * dt_s, lim)
 
         # 4. thrust vector + yaw -> attitude
         yaw = self._yaw_setpoint(sp, q)
@@ -254,16 +257,18 @@ class CascadedController:
             self._prev_vel = vel
             return
         gn = self._gains
-        raw = [(vel[i] - self._prev_vel[i]) / dt_s for i in range(3)]
+        pv, vdot = self._prev_vel, self._vel_dot
+        rx, ry, rz = (vel[0] - pv[0]) / dt_s, (vel[1] - pv[1]) / dt_s, (vel[2] - pv[2]) / dt_s
         self._prev_vel = vel
         tau = gn.vel_d_filter_time_constant_s
         a = 1.0 - math.exp(-dt_s / tau) if tau > 0.0 else 1.0
-        for i in range(3):
-            self._vel_dot[i] += a * (raw[i] - self._vel_dot[i])
+        vdot[0] += a * (rx - vdot[0])
+        vdot[1] += a * (ry - vdot[1])
+        vdot[2] += a * (rz - vdot[2])
         if not gn.hover_thrust_estimator or state.landed:
             return
         g = self._g
-        az = raw[2]
+        az = rz
         thrust_up_nd = self._last_thrust_nd * q_body_z_ned(q)[2]
         if thrust_up_nd < 0.05 or abs(az) > 0.5 * g:
             return
@@ -275,6 +280,10 @@ class CascadedController:
         a_sp_z = self._acc_sp[2]
         self._vel_int[2] += (a_sp_z - g) * self._hover / new + g - a_sp_z
         self._hover = new
+
+
+def _clip(v: float, lim: float) -> float:
+    return -lim if v < -lim else (lim if v > lim else v)
 
 
 def _p_axis(p_sp: float, p: float, v_ff: float, k_p: float) -> float:
