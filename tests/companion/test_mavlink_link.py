@@ -494,3 +494,56 @@ def test_config_errors() -> None:
         LinkConfig(local_port=70000)
     with pytest.raises(ValueError, match="heartbeat_timeout_s"):
         LinkConfig(heartbeat_timeout_s=0)
+
+
+# ---------------------------------------------------------------- against sitl_mock (an independent peer)
+
+
+async def test_flight_against_sitl_mock() -> None:
+    """Preflight, arm, takeoff, offboard stream, offboard-loss failsafe and land on the mock vehicle."""
+    vehicle_mod = pytest.importorskip("sitl_mock.vehicle")
+    from sitl_mock.clock import ClockConfig, ClockMode
+    from sitl_mock.mavlink_io import MavlinkConfig
+    from sitl_mock.mocap_link import MocapLinkConfig
+
+    link = await MavlinkLink.open(LinkConfig(
+        local_host="127.0.0.1", local_port=0, command_timeout_s=0.5, heartbeat_timeout_s=2.0,
+    ))
+    options = vehicle_mod.VehicleOptions(
+        mavlink=MavlinkConfig(bind_port=0, target_port=link.local_address[1]),
+        mocap=MocapLinkConfig(enabled=False),
+        clock=ClockConfig(mode=ClockMode.REALTIME, speed_factor=4.0),
+    )
+    streaming = True
+
+    async def stream(pos: tuple[float, float, float]) -> None:
+        while streaming:
+            link.send_position_target_local_ned(0, pos_ned_m=pos, yaw_rad=0.0)
+            await asyncio.sleep(0.01)
+
+    try:
+        async with vehicle_mod.MockVehicle.start(options):
+            status = await link.wait_vehicle(5.0)
+            assert status.autopilot is AutopilotKind.PX4
+            report = await link.check_preflight()
+            assert [f.param for f in report.findings] == ["COM_OF_LOSS_T", "COM_OBL_RC_ACT"]
+            assert all(math.isfinite(f.value) for f in report.findings), report.refusals
+            await link.arm()
+            await link.takeoff(1.0)
+            await link.wait_status(lambda s: s.pos_ned_m[2] < -0.8, 10.0)
+            task = asyncio.create_task(stream((0.5, 0.0, -1.0)))
+            await asyncio.sleep(0.1)
+            await link.set_mode(FlightMode.OFFBOARD)
+            await link.wait_status(lambda s: s.mode is FlightMode.OFFBOARD, 2.0)
+            await link.wait_status(lambda s: abs(s.pos_ned_m[0] - 0.5) < 0.1, 10.0)
+            streaming = False
+            await task
+            # the stream stopped: PX4's offboard-loss failsafe takes over (COM_OF_LOSS_T)
+            failsafe = await link.wait_status(lambda s: s.mode is not FlightMode.OFFBOARD, 5.0)
+            assert failsafe.mode is not FlightMode.OFFBOARD
+            await link.land()
+            await link.wait_status(lambda s: s.landed_state is LandedState.ON_GROUND or not s.is_armed, 20.0)
+            assert link.stats.bad_data == 0 and link.stats.command_timeouts == 0
+    finally:
+        streaming = False
+        await link.close()

@@ -401,3 +401,56 @@ async def test_real_package_mock_source() -> None:
     assert frame.drone is not None and frame.load is not None
     np.testing.assert_allclose(frame.drone.pos_ned_m, [1.0, 2.0, -3.0], atol=1e-6)
     np.testing.assert_allclose(frame.load.pos_ned_m - frame.drone.pos_ned_m, [0.0, 0.0, 1.0], atol=1e-6)
+
+
+# ---------------------------------------------------------------- against sitl_mock (an independent peer)
+
+
+@pytest.mark.parametrize("natnet_version", [(3, 1), (4, 1)], ids=["natnet3.1", "natnet4.1"])
+async def test_frames_from_sitl_mock_match_its_ground_truth(natnet_version: tuple[int, int]) -> None:
+    """The mock's NatNet emitter (written independently) decodes to its own NED ground truth."""
+    vehicle_mod = pytest.importorskip("sitl_mock.vehicle")
+    from dataclasses import replace
+
+    from sitl_mock.clock import ClockConfig, ClockMode
+    from sitl_mock.mavlink_io import MavlinkConfig
+    from sitl_mock.mocap_link import MocapLinkConfig
+
+    base = vehicle_mod.VehicleOptions().vehicle
+    vehicle_cfg = replace(
+        base,
+        mocap=replace(base.mocap, natnet_version=(*natnet_version, 0, 0)),
+        physics=replace(
+            base.physics, initial_drone_pos_ned_m=(-1.2, -0.7, -1.5), initial_yaw_rad=0.6,
+            initial_load_hanging=True,
+        ),
+    )
+    options = vehicle_mod.VehicleOptions(
+        vehicle=vehicle_cfg,
+        mavlink=MavlinkConfig(bind_port=0, target_port=None),
+        mocap=MocapLinkConfig(command_port=0, data_port_target=None),
+        clock=ClockConfig(mode=ClockMode.STEPPED),
+    )
+    async with vehicle_mod.MockVehicle.start(options) as v:
+        host, port = v.natnet_command_address
+        client = NatNetClient(NatNetClientConfig(
+            server_host=host, command_port=port, local_host="127.0.0.1", data_port=0, stale_timeout_s=5.0,
+        ))
+        await client.start()
+        try:
+            assert client.version == natnet_version
+            assert set(client.model_defs.rigid_bodies.values()) >= {"drone", "load"}
+            frames = []
+            for _ in range(5):
+                waiter = asyncio.ensure_future(client.next_frame(2.0))
+                await v.step(1)
+                frames.append(await waiter)
+            truth = v.ground_truth
+        finally:
+            await client.close()
+    last = frames[-1]
+    assert last.drone is not None and last.load is not None and last.drone.tracking_valid
+    np.testing.assert_allclose(last.drone.pos_ned_m, truth.drone_pos_ned_m, atol=0.01)
+    np.testing.assert_allclose(last.load.pos_ned_m, truth.load_pos_ned_m, atol=0.01)
+    assert abs(float(np.dot(last.drone.q_wxyz, truth.drone_q_wxyz))) > 0.999  # same attitude
+    assert [f.frame_number for f in frames] == sorted(f.frame_number for f in frames)
