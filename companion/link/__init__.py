@@ -6,6 +6,10 @@ in an asyncio datagram protocol, signing, ``.tlog`` taps);
 Both satisfy the :class:`~companion.link.base.Link` protocol.
 """
 
+import time
+from collections.abc import Callable
+
+from companion.latest import Clock
 from companion.link.base import (
     AutopilotKind,
     CommandRejectedError,
@@ -18,6 +22,28 @@ from companion.link.base import (
     LinkStats,
     VehicleStatus,
 )
+from companion.link.transport import FrameSink
+
+
+async def open_link(
+    config: LinkConfig,
+    clock: Clock = time.monotonic,
+    tlog: FrameSink | None = None,
+    wall_clock: Callable[[], float] = time.time,
+    connect_timeout_s: float = 10.0,
+) -> Link:
+    """Open the configured backend: :class:`MavlinkLink` (``pymavlink``) or :class:`MavsdkLink`.
+
+    The MAVSDK backend waits (bounded) for an autopilot and records no ``.tlog``.
+    """
+    if config.backend == "mavsdk":
+        from companion.link.mavsdk_backend import MavsdkLink
+
+        return await MavsdkLink.open(config, clock, timeout_s=connect_timeout_s)
+    from companion.link.mavlink import MavlinkLink
+
+    return await MavlinkLink.open(config, clock, tlog, wall_clock)
+
 
 __all__ = [
     "AutopilotKind",
@@ -30,4 +56,5 @@ __all__ = [
     "LinkError",
     "LinkStats",
     "VehicleStatus",
+    "open_link",
 ]

@@ -232,6 +232,22 @@ class LinkConfig:
         if self.statustext_history < 0:
             raise ValueError("link.statustext_history must be >= 0")
 
+    @classmethod
+    def from_url(cls, url: str, **fields: object) -> LinkConfig:
+        """A config from ``udpin:HOST:PORT`` (listen) or ``udpout:HOST:PORT`` (send to), plus fields.
+
+        The ``://`` forms MAVSDK uses (``udpin://HOST:PORT``) are accepted too.
+        """
+        scheme, sep, rest = url.partition(":")
+        rest = rest.removeprefix("//")
+        host, _, port_text = rest.rpartition(":")
+        if not sep or scheme not in ("udpin", "udpout") or not host or not port_text.isdigit():
+            raise ValueError(f"link url must be udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
+        port = int(port_text)
+        if scheme == "udpin":
+            return cls(mode="udpin", local_host=host, local_port=port, **fields)  # type: ignore[arg-type]
+        return cls(mode="udpout", remote_host=host, remote_port=port, **fields)  # type: ignore[arg-type]
+
 
 @runtime_checkable
 class Link(Protocol):

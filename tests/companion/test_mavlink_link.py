@@ -547,3 +547,23 @@ async def test_flight_against_sitl_mock() -> None:
     finally:
         streaming = False
         await link.close()
+
+
+def test_link_urls() -> None:
+    cfg = LinkConfig.from_url("udpin:0.0.0.0:14540", command_retries=1)
+    assert (cfg.mode, cfg.local_host, cfg.local_port, cfg.command_retries) == ("udpin", "0.0.0.0", 14540, 1)
+    cfg = LinkConfig.from_url("udpout://10.0.0.5:14580")
+    assert (cfg.mode, cfg.remote_host, cfg.remote_port) == ("udpout", "10.0.0.5", 14580)
+    for bad in ("tcp:1.2.3.4:5", "udpin:14540", "udpin:host:port"):
+        with pytest.raises(ValueError, match="udpin:HOST:PORT"):
+            LinkConfig.from_url(bad)
+
+
+async def test_open_link_picks_the_backend() -> None:
+    from companion.link import open_link
+
+    link = await open_link(LinkConfig(local_host="127.0.0.1", local_port=0))
+    try:
+        assert isinstance(link, MavlinkLink)
+    finally:
+        await link.close()
