@@ -113,7 +113,12 @@ def _slung(args: argparse.Namespace, variant: str, form: ActionForm) -> TrainSet
     env_cfg = SlungLoadEnvConfig(n_envs=args.n_envs, variant=variant, action_form=form,
                                  lag_tau_range=(0.0, lag_max))
     env = SlungLoadBatchEnv(env_cfg)
-    cfg = _cfg(args, 200_000, 2 * env_cfg.horizon * args.n_envs)
+    # the paper's noise (variance 0.6 N m^2 against a 30 N m limit: a standard deviation of
+    # 2.6 % of the range) is for the torque; here it is set relative to the action limit
+    # (0.5 g, or 0.5/mu for the force), 10 % decaying to 3 %
+    lim = env.action_limit
+    cfg = replace(_cfg(args, 200_000, 2 * env_cfg.horizon * args.n_envs),
+                  noise_variance=(0.1 * lim) ** 2, noise_variance_final=(0.03 * lim) ** 2)
     hom = variant == "homogeneous"
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
