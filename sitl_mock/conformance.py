@@ -31,9 +31,9 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.mavlink_client import Address, MavlinkClient  # noqa: E402
+from sitl_mock.mavlink_client import Address, MavlinkClient
 
 PX4_MAIN_OFFBOARD = 6
 UNKNOWN_COMMAND = 31999
