@@ -8,8 +8,11 @@ unpack order, the 4.1 byte counts) and shares no code with
 from __future__ import annotations
 
 import asyncio
+import json
 import math
+import socket
 import struct
+import sys
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -456,3 +459,65 @@ async def test_server_unicasts_to_a_given_data_port_and_survives_garbage() -> No
         cmd_transport.close()
         data_transport.close()
         server.close()
+
+
+# --------------------------------------------------------------------------- a standard client
+
+_MOTIONCAPTURE_CLIENT = """
+import json, sys
+import motioncapture
+mc = motioncapture.connect("optitrack", {"hostname": "127.0.0.1", "port_command": sys.argv[1]})
+for _ in range(3):
+    mc.waitForNextFrame()
+bodies = {
+    name: [[float(v) for v in rb.position], [float(rb.rotation.w), float(rb.rotation.x), float(rb.rotation.y), float(rb.rotation.z)]]
+    for name, rb in mc.rigidBodies.items()
+}
+print("RESULT " + json.dumps(bodies), flush=True)
+"""
+
+
+async def test_motioncapture_packages_optitrack_client_reads_the_stream() -> None:
+    """libmotioncapture (the ``motioncapture`` package, Crazyswarm2's) connects and reads both bodies.
+
+    Its calls block while holding the GIL, so the client runs in a subprocess,
+    bounded by a timeout. It binds the data port announced in NAT_SERVERINFO
+    (unicast), so the server is given a free port as its data target.
+    """
+    pytest.importorskip("motioncapture")
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    data_port = probe.getsockname()[1]
+    probe.close()
+    cfg = VehicleConfig.default()
+    server = NatNetServer(cfg, np.random.default_rng(0))
+    await server.start("127.0.0.1", 0, data_port)
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-c", _MOTIONCAPTURE_CLIENT, str(server.command_address[1]),
+        stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+    )
+    drone = Pose((1.0, 2.0, -3.0), (1.0, 0.0, 0.0, 0.0))
+    load = Pose((1.0, 2.0, -2.5), (1.0, 0.0, 0.0, 0.0))
+
+    async def stream() -> None:
+        for k in range(5000):  # at most 20 s of frames
+            server.send_frame(k, k * 0.004, drone, load)
+            await asyncio.sleep(0.004)
+
+    feeder = asyncio.create_task(stream())
+    try:
+        async with asyncio.timeout(20.0):
+            out, err = await proc.communicate()
+    finally:
+        feeder.cancel()
+        if proc.returncode is None:
+            proc.kill()
+            await proc.wait()
+        server.close()
+    lines = [ln for ln in out.decode().splitlines() if ln.startswith("RESULT ")]
+    assert lines, f"motioncapture client failed: {err.decode()[-800:]}"
+    bodies = json.loads(lines[-1][len("RESULT ") :])
+    assert set(bodies) == {"drone", "load"}
+    np.testing.assert_allclose(bodies["drone"][0], (1.0, 3.0, 2.0), atol=0.003)  # Y-up
+    np.testing.assert_allclose(bodies["load"][0], (1.0, 2.5, 2.0), atol=0.003)
+    assert abs(bodies["drone"][1][0]) == pytest.approx(1.0, abs=1e-3)
