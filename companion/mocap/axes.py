@@ -8,6 +8,7 @@ z up) gives ``x_ned = x, y_ned = -y, z_ned = -z``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -50,3 +51,30 @@ def quaternion_xyzw_to_ned_wxyz(rotation: Mat, q_xyzw: Sequence[float]) -> Mat:
     if q[0] < 0.0:
         q = -q
     return q / norm
+
+
+class PoseConverter:
+    """The conversion above for one pose, in plain floats (the per-frame hot path).
+
+    ``convert(pos_m, q_xyzw, scale)`` returns ``(pos_ned_m, q_wxyz)`` as tuples, the same
+    numbers :func:`position_to_ned` and :func:`quaternion_xyzw_to_ned_wxyz` give.
+    """
+
+    __slots__ = ("_r",)
+
+    def __init__(self, rotation: Mat) -> None:
+        self._r = tuple(tuple(float(v) for v in row) for row in rotation)
+
+    def convert(
+        self, pos_m: Sequence[float], q_xyzw: Sequence[float], scale: float = 1.0
+    ) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        (a, b, c), (d, e, f), (g, h, i) = self._r
+        x, y, z = pos_m
+        pos = (scale * (a * x + b * y + c * z), scale * (d * x + e * y + f * z), scale * (g * x + h * y + i * z))
+        qx, qy, qz, qw = q_xyzw
+        vx, vy, vz = a * qx + b * qy + c * qz, d * qx + e * qy + f * qz, g * qx + h * qy + i * qz
+        norm = math.sqrt(qw * qw + vx * vx + vy * vy + vz * vz)
+        if not math.isfinite(norm) or norm < 1e-9:
+            return pos, (1.0, 0.0, 0.0, 0.0)
+        k = (-1.0 if qw < 0.0 else 1.0) / norm
+        return pos, (k * qw, k * vx, k * vy, k * vz)

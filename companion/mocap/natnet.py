@@ -27,13 +27,19 @@ import numpy as np
 
 from companion.latest import Clock, Latest
 from companion.mocap import natnet_protocol as wire
-from companion.mocap.axes import axis_matrix, position_to_ned, quaternion_xyzw_to_ned_wxyz
+from companion.mocap.axes import PoseConverter, axis_matrix, position_to_ned
 from companion.mocap.frames import EMPTY_MARKERS, MocapFrame, MocapStats, RigidBodyPose, frozen
 
 log = logging.getLogger(__name__)
 
 Address = tuple[str, int]
 _IDENTITY_Q = frozen(np.array((1.0, 0.0, 0.0, 0.0)))
+
+
+def _frozen_tuple(values: tuple[float, ...]) -> np.ndarray:
+    out = np.array(values, dtype=np.float64)
+    out.flags.writeable = False
+    return out
 
 
 class MocapConnectError(TimeoutError):
@@ -115,6 +121,7 @@ class NatNetClient:
         self.model_defs = wire.ModelDefs()
         self._version: wire.Version | None = config.natnet_version
         self._rotation = axis_matrix(config.axes)
+        self._converter = PoseConverter(self._rotation)
         self._server_event = asyncio.Event()
         self._modeldef_event = asyncio.Event()
         self._command: _Endpoint | None = None
@@ -316,12 +323,11 @@ class NatNetClient:
         for body in raw.rigid_bodies:
             if body.id == rb_id:
                 scale = self.config.units_scale
-                pos = position_to_ned(self._rotation, [scale * v for v in body.pos_m])
-                q = quaternion_xyzw_to_ned_wxyz(self._rotation, body.q_xyzw)
-                finite = bool(np.all(np.isfinite(pos)))
+                pos, q = self._converter.convert(body.pos_m, body.q_xyzw, scale)
+                finite = math.isfinite(pos[0]) and math.isfinite(pos[1]) and math.isfinite(pos[2])
                 return RigidBodyPose(
-                    rb_id, self.model_defs.rigid_bodies.get(rb_id, str(rb_id)), frozen(pos),
-                    frozen(q), body.tracking_valid and finite, scale * body.mean_error_m,
+                    rb_id, self.model_defs.rigid_bodies.get(rb_id, str(rb_id)), _frozen_tuple(pos),
+                    _frozen_tuple(q), body.tracking_valid and finite, scale * body.mean_error_m,
                 )
         return None
 

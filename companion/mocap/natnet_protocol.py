@@ -130,33 +130,39 @@ def split_message(datagram: bytes) -> tuple[int, memoryview]:
 
 
 class _Reader:
-    __slots__ = ("buf", "pos")
+    __slots__ = ("buf", "pos", "size")
 
     def __init__(self, buf: memoryview | bytes) -> None:
         self.buf = memoryview(buf)
         self.pos = 0
+        self.size = len(self.buf)
 
     def left(self) -> int:
-        return len(self.buf) - self.pos
+        return self.size - self.pos
 
     def take(self, fmt: struct.Struct) -> tuple[Any, ...]:
-        if self.left() < fmt.size:
-            raise NatNetParseError(f"truncated at byte {self.pos}: need {fmt.size}, have {self.left()}")
-        out = fmt.unpack_from(self.buf, self.pos)
+        try:
+            out = fmt.unpack_from(self.buf, self.pos)
+        except struct.error:
+            raise NatNetParseError(f"truncated at byte {self.pos}: need {fmt.size}, have {self.left()}") from None
         self.pos += fmt.size
         return out
 
     def i32(self) -> int:
-        return int(self.take(_I32)[0])
+        pos = self.pos
+        if pos + 4 > self.size:
+            raise NatNetParseError(f"truncated at byte {pos}: need 4, have {self.size - pos}")
+        self.pos = pos + 4
+        return int(_I32.unpack_from(self.buf, pos)[0])
 
     def skip(self, n: int) -> None:
-        if n < 0 or n > self.left():
+        if n < 0 or n > self.size - self.pos:
             raise NatNetParseError(f"cannot skip {n} bytes at {self.pos} ({self.left()} left)")
         self.pos += n
 
     def count(self, min_item_bytes: int, what: str) -> int:
         n = self.i32()
-        if n < 0 or n * max(min_item_bytes, 1) > self.left():
+        if n < 0 or n * (min_item_bytes or 1) > self.size - self.pos:
             raise NatNetParseError(f"{what} count {n} does not fit the {self.left()} bytes left")
         return n
 
@@ -241,13 +247,13 @@ def parse_model_def(payload: memoryview | bytes, version: Version) -> ModelDefs:
     return ModelDefs(bodies, tuple(sets))
 
 
-def _section(r: _Reader, version: Version, min_item: int, what: str) -> tuple[int, int | None]:
-    """A section's count and, from 4.1, the position its byte count says it ends at."""
+def _section(r: _Reader, sized: bool, min_item: int, what: str) -> tuple[int, int | None]:
+    """A section's count and, when ``sized`` (4.1+), the position its byte count says it ends at."""
     n = r.count(min_item, what)
-    if not at_least(version, 4, 1):
+    if not sized:
         return n, None
     size = r.i32()
-    if size < 0 or size > r.left():
+    if size < 0 or size > r.size - r.pos:
         raise NatNetParseError(f"{what} byte count {size} does not fit the {r.left()} bytes left")
     return n, r.pos + size
 
@@ -269,9 +275,10 @@ def _skip_channels(r: _Reader, what: str) -> None:
 def parse_frame(payload: memoryview | bytes, version: Version) -> RawFrame:
     """NAT_FRAMEOFDATA for NatNet ``version`` (major, minor), 3.0 to 4.x."""
     r = _Reader(payload)
+    sized = at_least(version, 4, 1)
     frame_number = r.i32()
     marker_sets: dict[str, NDArray[np.float64]] = {}
-    n, end = _section(r, version, 5, "marker set")
+    n, end = _section(r, sized, 5, "marker set")
     for _ in range(n):
         name = r.cstring()
         m = r.count(12, "marker")
@@ -280,36 +287,30 @@ def parse_frame(payload: memoryview | bytes, version: Version) -> RawFrame:
         marker_sets[name] = xyz.astype(np.float64)
     if end is not None:
         r.pos = end
-    n, end = _section(r, version, 12, "unlabeled marker")
+    n, end = _section(r, sized, 12, "unlabeled marker")
     _finish(r, end, 12 * n)
-    n, end = _section(r, version, _RIGID_BODY.size, "rigid body")
-    bodies = []
-    for _ in range(n):
-        rb_id, x, y, z, qx, qy, qz, qw, err, params = r.take(_RIGID_BODY)
-        bodies.append(
-            RawRigidBody(
-                int(rb_id), (float(x), float(y), float(z)),
-                (float(qx), float(qy), float(qz), float(qw)),
-                float(err), bool(int(params) & 0x01),
-            )
-        )
-    if end is not None:
-        r.pos = end
-    n, end = _section(r, version, 8, "skeleton")
+    n, end = _section(r, sized, _RIGID_BODY.size, "rigid body")
+    size = n * _RIGID_BODY.size
+    bodies = [
+        RawRigidBody(rb_id, (x, y, z), (qx, qy, qz, qw), err, bool(params & 0x01))
+        for rb_id, x, y, z, qx, qy, qz, qw, err, params in _RIGID_BODY.iter_unpack(r.buf[r.pos : r.pos + size])
+    ]
+    r.pos = r.pos + size if end is None else end
+    n, end = _section(r, sized, 8, "skeleton")
     if end is None:
         for _ in range(n):
             r.skip(4)
             r.skip(_RIGID_BODY.size * r.count(_RIGID_BODY.size, "bone"))
     else:
         r.pos = end
-    if at_least(version, 4, 1):
-        _, end = _section(r, version, 0, "asset")
+    if sized:
+        _, end = _section(r, sized, 0, "asset")
         assert end is not None
         r.pos = end
-    n, end = _section(r, version, 26, "labeled marker")
+    n, end = _section(r, sized, 26, "labeled marker")
     _finish(r, end, 26 * n)
     for what in ("force plate", "device"):
-        n, end = _section(r, version, 8, what)
+        n, end = _section(r, sized, 8, what)
         if end is None:
             for _ in range(n):
                 _skip_channels(r, what)
