@@ -259,6 +259,19 @@ class SlungLoadPhysics:
         if l_m >= self._l:
             self._l = l_m
 
+    @property
+    def load_mass_kg(self) -> float:
+        """The load's current mass."""
+        return self._m
+
+    def set_load_mass(self, m_kg: float) -> None:
+        """Change the load's mass (SIM_SLUP_WEIGHT); takes effect from the next sub-step."""
+        m_kg = float(m_kg)
+        if not (math.isfinite(m_kg) and 1e-4 <= m_kg <= 100.0):
+            raise ValueError(f"load mass must be finite and in [1e-4, 100] kg, got {m_kg!r}")
+        self._m = m_kg
+        self._tension_min = _TENSION_TOL * m_kg * self._g
+
     def set_drone_held(self, held: bool) -> None:
         """Clamp the drone in place (a test gantry): only the load moves."""
         self._drone_held = bool(held)

@@ -224,7 +224,9 @@ class VehicleConfig:
             raise VehicleConfigError(
                 f"schema_version: unsupported version {version!r} (this loader reads {SCHEMA_VERSION})"
             )
-        return _build(VehicleConfig, data, "")
+        cfg = _build(VehicleConfig, data, "")
+        _cross_check(cfg)
+        return cfg
 
     def to_mapping(self) -> dict[str, Any]:
         """Plain dict/list form, suitable for ``yaml.safe_dump`` and round-trips through :meth:`from_mapping`."""
@@ -321,6 +323,25 @@ def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:
         elif f.default is MISSING and f.default_factory is MISSING:
             raise VehicleConfigError(f"{key}: missing")
     return cls(**kwargs)
+
+
+def _cross_check(cfg: VehicleConfig) -> None:
+    """Rules that tie fields together; each error names the key to change."""
+    if cfg.hover_thrust_nd >= 1.0:
+        raise VehicleConfigError(
+            f"drone.thrust_to_weight: {cfg.drone.thrust_to_weight} cannot lift drone and load "
+            f"(needs > {(cfg.drone.mass_kg + cfg.load.mass_kg) / cfg.drone.mass_kg:.3f})"
+        )
+    if cfg.controller.thr_min_nd >= cfg.controller.thr_max_nd:
+        raise VehicleConfigError("controller.thr_min_nd: must be below controller.thr_max_nd")
+    ph = cfg.physics
+    if ph.initial_load_hanging and ph.initial_drone_pos_ned_m[2] > -cfg.load.cable_length_m:
+        raise VehicleConfigError(
+            "physics.initial_drone_pos_ned_m: a hanging load needs the drone at least "
+            f"load.cable_length_m = {cfg.load.cable_length_m} m above the ground (z <= -l)"
+        )
+    if cfg.mocap.drone_body_id == cfg.mocap.load_body_id:
+        raise VehicleConfigError("mocap.load_body_id: must differ from mocap.drone_body_id")
 
 
 def _dump(obj: Any) -> Any:

@@ -233,6 +233,18 @@ def test_cable_length_change_in_flight() -> None:
         ph.set_cable_length(float("nan"))
 
 
+def test_load_mass_change_changes_the_hover_tension() -> None:
+    cfg = VehicleConfig.default()
+    ph = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -5.0)))
+    ph.set_load_mass(0.3)
+    thrust_nd = (cfg.drone.mass_kg + 0.3) * cfg.physics.gravity_m_s2 / cfg.max_thrust_n
+    states = _fly(ph, AttitudeCommand.level(thrust_nd), 1.0)
+    assert states[-1].cable_tension_n == pytest.approx(0.3 * cfg.physics.gravity_m_s2, rel=1e-3)
+    assert ph.load_mass_kg == 0.3
+    with pytest.raises(ValueError, match="load mass"):
+        ph.set_load_mass(-1.0)
+
+
 def test_wind_is_deterministic_with_the_seed() -> None:
     base = VehicleConfig.default()
     cfg = replace(base, wind=replace(base.wind, enabled=True, mean_ned_m_s=(2.0, 0.0, 0.0), gust_std_m_s=1.0))

@@ -99,6 +99,20 @@ def test_structure_errors(data: Any, message: str) -> None:
         VehicleConfig.from_mapping(data)
 
 
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"drone": {"thrust_to_weight": 1.05}, "load": {"mass_kg": 0.1}}, "drone.thrust_to_weight: 1.05 cannot lift"),
+        ({"controller": {"thr_min_nd": 0.3, "thr_max_nd": 0.2}}, "controller.thr_min_nd: must be below"),
+        ({"physics": {"initial_load_hanging": True}}, "physics.initial_drone_pos_ned_m: a hanging load"),
+        ({"mocap": {"load_body_id": 1}}, "mocap.load_body_id: must differ"),
+    ],
+)
+def test_cross_field_rules(changes: dict[str, Any], message: str) -> None:
+    with pytest.raises(VehicleConfigError, match=message):
+        VehicleConfig.from_mapping({"schema_version": 1, **changes})
+
+
 def test_file_errors(tmp_path: Path) -> None:
     with pytest.raises(VehicleConfigError, match="cannot read"):
         VehicleConfig.from_yaml(tmp_path / "absent.yaml")
