@@ -1,0 +1,189 @@
+"""``sitl-mock``: run a mock PX4 vehicle with a slung load on loopback.
+
+The process form of :class:`sitl_mock.vehicle.MockVehicle`. It prints one JSON
+line when ready (``{"event": "ready", "mavlink": [host, port], "natnet_command":
+[...], ...}``) so scripts can find ephemeral ports, runs until SIGINT/SIGTERM or
+``--duration`` seconds of simulation time, then prints (and with ``--json``
+writes) a summary: mode changes, failsafes, counters.
+
+Defaults are PX4 SITL's: MAVLink bound on 127.0.0.1:14580, sent to 14540;
+NatNet command 1510, data 1511; real-time clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import signal
+import sys
+from typing import Any
+
+from sitl_mock.clock import ClockConfig, ClockMode
+from sitl_mock.events import EventKind
+from sitl_mock.faults import LinkFaults
+from sitl_mock.mavlink_io import MavlinkConfig
+from sitl_mock.mocap_link import MocapLinkConfig
+from sitl_mock.vehicle import MockVehicle, VehicleOptions
+from sitl_mock.vehicle_config import VehicleConfig, VehicleConfigError
+
+
+def _port_or_none(text: str) -> int | None:
+    if text.lower() in ("none", "off", "-"):
+        return None
+    port = int(text)
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"port {port} outside 0..65535")
+    return port
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name.strip(), float(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from exc
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (see ``sitl-mock --help``)."""
+    ap = argparse.ArgumentParser(prog="sitl-mock", description=__doc__.split("\n")[0])
+    ap.add_argument("--vehicle", help="vehicle YAML file (default: the paper's QDrone, sitl_mock/vehicles/qdrone.yaml)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    ap.add_argument("--host", default="127.0.0.1", help="address to bind and send to (default 127.0.0.1)")
+    g = ap.add_argument_group("MAVLink")
+    g.add_argument("--mavlink-port", type=int, default=14580, help="UDP port the vehicle binds (0: ephemeral)")
+    g.add_argument("--mavlink-target", type=_port_or_none, default=14540,
+                   help="UDP port the vehicle sends to ('none': only whoever sends to it); default 14540")
+    g.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
+                   help="PX4 parameter override (repeatable), e.g. COM_OBL_RC_ACT=4")
+    g = ap.add_argument_group("motion capture (NatNet)")
+    g.add_argument("--natnet-command-port", type=int, default=1510, help="NatNet command port (0: ephemeral)")
+    g.add_argument("--natnet-data-port", type=_port_or_none, default=1511,
+                   help="where frames go ('none': to the client that sent NAT_CONNECT); default 1511")
+    g.add_argument("--no-mocap", action="store_true", help="emit no motion-capture frames")
+    g = ap.add_argument_group("clock")
+    g.add_argument("--clock", choices=["realtime", "lockstep"], default="realtime", help="pacing (default realtime)")
+    g.add_argument("--speed", type=float, default=1.0, help="real-time clock: simulation seconds per wall second")
+    g.add_argument("--lockstep-timeout", type=float, default=0.5,
+                   help="lockstep: wall seconds to wait for a frame's setpoint before free-running")
+    g.add_argument("--lockstep-wait-peer", type=float, default=None,
+                   help="lockstep: wall seconds to wait before frame 1 for the peer's first setpoint")
+    g.add_argument("--free-run-max-rtf", type=float, default=None, help="lockstep: cap on the free-running speed")
+    g.add_argument("--duration", type=float, default=None, help="stop after this much simulation time [s]")
+    g = ap.add_argument_group("faults (steady; timed faults come from the vehicle file)")
+    g.add_argument("--loss", type=float, default=None, help="MAVLink per-datagram loss probability")
+    g.add_argument("--corrupt", type=float, default=None, help="MAVLink per-datagram corruption probability")
+    g.add_argument("--delay", type=float, default=None, help="MAVLink one-way delay [s, simulation time]")
+    ap.add_argument("--json", help="write the summary as JSON to this file")
+    return ap
+
+
+def options_from_args(args: argparse.Namespace) -> VehicleOptions:
+    """Validated :class:`VehicleOptions` from parsed arguments (raises ValueError)."""
+    vehicle = VehicleConfig.from_yaml(args.vehicle) if args.vehicle else VehicleConfig.default()
+    link_faults = None
+    if args.loss is not None or args.corrupt is not None or args.delay is not None:
+        f = vehicle.faults
+        link_faults = LinkFaults(
+            loss_probability=f.link_loss_probability if args.loss is None else args.loss,
+            corrupt_probability=f.link_corrupt_probability if args.corrupt is None else args.corrupt,
+            delay_s=f.link_delay_s if args.delay is None else args.delay,
+        )
+        link_faults.validate()
+    clock = ClockConfig(
+        mode=ClockMode(args.clock),
+        speed_factor=args.speed,
+        lockstep_timeout_s=args.lockstep_timeout,
+        lockstep_first_timeout_s=args.lockstep_wait_peer,
+        free_run_max_rtf=args.free_run_max_rtf,
+    )
+    return VehicleOptions(
+        vehicle=vehicle,
+        mavlink=MavlinkConfig(host=args.host, bind_port=args.mavlink_port, target_port=args.mavlink_target),
+        mocap=MocapLinkConfig(
+            enabled=not args.no_mocap,
+            host=args.host,
+            command_port=args.natnet_command_port,
+            data_port_target=args.natnet_data_port,
+        ),
+        clock=clock,
+        seed=args.seed,
+        params=dict(args.param),
+        link_faults=link_faults,
+    )
+
+
+def summary(v: MockVehicle) -> dict[str, Any]:
+    """What the run did: time, mode changes, failsafes, counters, clock statistics."""
+    stats = v.clock_stats
+    return {
+        "event": "summary",
+        "sim_time_s": round(v.sim_time_s, 6),
+        "frames": v.frame,
+        "mode": v.mode.name,
+        "is_armed": v.is_armed,
+        "modes": [[round(e.t_s, 3), e.tag, e.text] for e in v.events.of_kind(EventKind.MODE)],
+        "failsafes": [[round(e.t_s, 3), e.tag, e.text] for e in v.events.of_kind(EventKind.FAILSAFE)],
+        "counters": dict(sorted(v.events.counters.items())),
+        "clock": {
+            "answered": stats.answered,
+            "timeouts": stats.timeouts,
+            "free_run_frames": stats.free_run_frames,
+            "overruns": stats.overruns,
+        },
+    }
+
+
+async def run(options: VehicleOptions, duration_s: float | None) -> dict[str, Any]:
+    """Run a vehicle until a signal or ``duration_s`` of simulation time; return the summary."""
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, stop.set)
+    async with MockVehicle.start(options) as v:
+        ready: dict[str, Any] = {"event": "ready", "mavlink": list(v.mavlink_address)}
+        if options.mocap.enabled:
+            ready["natnet_command"] = list(v.natnet_command_address)
+            data = v.natnet_data_address
+            ready["natnet_data"] = list(data) if data is not None else None
+        ready["clock"] = options.clock.mode.value
+        print(json.dumps(ready), flush=True)
+        while not stop.is_set():
+            if duration_s is not None and v.sim_time_s >= duration_s:
+                break
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(0.05):
+                    await stop.wait()
+        return summary(v)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``sitl-mock``."""
+    args = build_parser().parse_args(argv)
+    try:
+        options = options_from_args(args)
+    except (VehicleConfigError, ValueError, KeyError) as exc:
+        print(f"sitl-mock: {exc}", file=sys.stderr)
+        return 2
+    try:
+        result = asyncio.run(run(options, args.duration))
+    except OSError as exc:
+        print(f"sitl-mock: cannot open sockets: {exc}", file=sys.stderr)
+        return 1
+    except (KeyError, ValueError) as exc:
+        print(f"sitl-mock: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(result), flush=True)
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(result, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""The ``sitl-mock`` process: help, a short lockstep run on ephemeral ports, bad options."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from sitl_mock.cli import main
+
+pytestmark = pytest.mark.timeout(60)
+
+CMD = [sys.executable, "-m", "sitl_mock.cli"]
+
+
+def test_help(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for option in ("--mavlink-port", "--natnet-command-port", "--clock", "--vehicle", "--seed", "--loss", "--param"):
+        assert option in out
+
+
+def test_process_runs_and_reports(tmp_path: pytest.TempPathFactory) -> None:
+    out_json = tmp_path / "summary.json"  # type: ignore[operator]
+    proc = subprocess.run(
+        [*CMD, "--mavlink-port", "0", "--mavlink-target", "none", "--natnet-command-port", "0",
+         "--natnet-data-port", "none", "--clock", "lockstep", "--lockstep-timeout", "0.01",
+         "--duration", "2.0", "--param", "COM_OF_LOSS_T=0.5", "--json", str(out_json)],
+        capture_output=True, text=True, timeout=50, check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [json.loads(line) for line in proc.stdout.splitlines()]
+    ready, summary = lines[0], lines[-1]
+    assert ready["event"] == "ready" and ready["mavlink"][1] > 0 and ready["natnet_command"][1] > 0
+    assert summary["event"] == "summary" and summary["sim_time_s"] >= 2.0
+    assert summary["clock"]["timeouts"] == 1 and summary["clock"]["free_run_frames"] > 0  # nobody answered
+    assert json.loads(out_json.read_text())["frames"] == summary["frames"]  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--param", "NOT_A_PARAM=1"], "NOT_A_PARAM"),
+        (["--param", "COM_OBL_RC_ACT=9"], "COM_OBL_RC_ACT"),
+        (["--loss", "1.5"], "loss_probability"),
+        (["--vehicle", "/nonexistent.yaml"], "cannot read"),
+    ],
+)
+def test_bad_options_exit_2(args: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["--mavlink-port", "0", "--mavlink-target", "none", "--no-mocap", "--duration", "0.1", *args])
+    assert code == 2
+    assert message in capsys.readouterr().err
