@@ -161,6 +161,8 @@ class LinkStats:
     """Sends skipped because the vehicle's address is not known yet."""
     tx_errors: int = 0
     """Socket errors on send (e.g. ICMP port unreachable)."""
+    tx_dropped: int = 0
+    """Setpoints dropped because the backend was still busy with earlier ones (MAVSDK)."""
     command_retries: int = 0
     """COMMAND_LONG / PARAM resends after a missing answer."""
     command_timeouts: int = 0

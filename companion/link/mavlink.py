@@ -165,6 +165,14 @@ class MavlinkLink(SetpointEncoder):
         """Where we send: the vehicle's learned (udpin) or configured (udpout) address."""
         return self._protocol.peer
 
+    def setup_signing(self, secret_key: bytes, sign_outgoing: bool = True, link_id: int | None = None) -> None:
+        """Turn MAVLink 2 signing on now (as a configured key file does at open): outgoing frames
+        signed when ``sign_outgoing``, unsigned, forged and replayed incoming frames dropped."""
+        setup_signing(
+            self._mav, secret_key, sign_outgoing=sign_outgoing,
+            link_id=self.config.signing_link_id if link_id is None else link_id,
+        )
+
     @property
     def is_signing(self) -> bool:
         return self._mav.signing.secret_key is not None

@@ -141,7 +141,9 @@ class MavsdkLink:
     @property
     def stats(self) -> LinkStats:
         c = self._counts
-        return LinkStats(tx=c["tx"], tx_errors=c["tx_errors"] + c["tx_dropped"], command_timeouts=c["command_timeouts"])
+        return LinkStats(
+            tx=c["tx"], tx_errors=c["tx_errors"], tx_dropped=c["tx_dropped"], command_timeouts=c["command_timeouts"]
+        )
 
     def is_link_alive(self) -> bool:
         last = self._vehicle.last_heartbeat_s

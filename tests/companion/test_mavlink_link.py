@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any, cast
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -567,3 +569,35 @@ async def test_open_link_picks_the_backend() -> None:
         assert isinstance(link, MavlinkLink)
     finally:
         await link.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(junk=st.lists(st.binary(max_size=300), max_size=6), signed=st.booleans())
+def test_random_datagrams_never_crash_the_protocol(junk: list[bytes], signed: bool) -> None:
+    """Any bytes: counted as bad data (or accepted if they happen to be valid), never raised;
+    a valid frame afterwards still gets through."""
+    from companion.link.codec import make_codec, setup_signing
+    from companion.link.transport import MavlinkDatagramProtocol
+
+    mav = make_codec(1, 191)
+    if signed:
+        setup_signing(mav, KEY, initial_timestamp=1000)
+    seen: list[Any] = []
+    proto = MavlinkDatagramProtocol(mav, lambda msg, addr: seen.append(msg))
+    for data in junk:
+        proto.datagram_received(data, ("127.0.0.1", 9))
+    peer = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    if signed:
+        peer.signing.secret_key, peer.signing.sign_outgoing, peer.signing.timestamp = KEY, True, 2**40
+    before = len(seen)
+    proto.datagram_received(peer.heartbeat_encode(2, 12, 1, 0, 4).pack(peer), ("127.0.0.1", 9))
+    assert len(seen) == before + 1 and seen[-1].get_type() == "HEARTBEAT"
+
+
+async def test_setup_signing_at_runtime(px4: tuple[MavlinkLink, FakeVehicle]) -> None:
+    link, vehicle = px4
+    link.setup_signing(KEY)
+    assert link.is_signing
+    plain = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    vehicle.send_raw(plain.heartbeat_encode(2, 12, 1, 0, 4).pack(plain))
+    await settle(lambda: link.stats.unsigned_dropped == 1)
