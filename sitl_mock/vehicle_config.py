@@ -14,6 +14,7 @@ weight 1.9) carrying the 62 g three-marker payload on a 0.5 m cable
 
 from __future__ import annotations
 
+import functools
 import math
 import types
 import typing
@@ -195,8 +196,8 @@ class VehicleConfig:
 
     @staticmethod
     def default() -> VehicleConfig:
-        """The paper's QDrone with its 62 g load on a 0.5 m cable (same as ``vehicles/qdrone.yaml``)."""
-        return VehicleConfig.from_yaml(DEFAULT_VEHICLE_FILE)
+        """The paper's QDrone with its 62 g load on a 0.5 m cable (``vehicles/qdrone.yaml``, read once)."""
+        return _default_vehicle()
 
     @staticmethod
     def from_yaml(path: str | Path) -> VehicleConfig:
@@ -234,6 +235,11 @@ class VehicleConfig:
 
 
 # --------------------------------------------------------------------------- validation
+
+
+@functools.cache
+def _default_vehicle() -> VehicleConfig:
+    return VehicleConfig.from_yaml(DEFAULT_VEHICLE_FILE)
 
 
 def _key(prefix: str, name: str) -> str:
