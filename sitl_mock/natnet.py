@@ -197,7 +197,7 @@ def _section(count: int, body: bytes, version: Version) -> bytes:
 
 def encode_frame(frame: MocapFrame, version: Version = (4, 1)) -> bytes:
     """NAT_FRAMEOFDATA (message id 7) for the given bitstream version."""
-    parts = [struct.pack("<i", frame.frame_number)]
+    parts = [struct.pack("<i", frame.frame_number % 2**31)]  # int32 on the wire: wraps, never raises
     ms = b"".join(
         _cstr(name) + struct.pack("<i", len(pts)) + b"".join(struct.pack("<3f", *p) for p in pts)
         for name, pts in frame.marker_sets

@@ -7,6 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sitl_mock.geometry import q_from_euler, q_tilt_rad
 from sitl_mock.physics import (
@@ -274,3 +276,31 @@ def test_bad_input_is_rejected() -> None:
     with pytest.raises(ValueError, match="dt_s"):
         ph.step(float("nan"), AttitudeCommand.level(0.5))
     assert ph.state.t_s == 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    commands=st.lists(
+        st.tuples(
+            st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(-math.pi, math.pi), st.floats(0.0, 1.0)
+        ),
+        min_size=5,
+        max_size=5,
+    ),
+    start_alt_m=st.floats(0.0, 3.0),
+)
+def test_invariants_under_arbitrary_commands(
+    commands: list[tuple[float, float, float, float]], start_alt_m: float
+) -> None:
+    """Whatever is commanded: finite state, cable never longer than l, nothing below the ground."""
+    cfg = VehicleConfig.default()
+    start = hover_state(cfg, (0.0, 0.0, -start_alt_m - 0.5)) if start_alt_m > 0.0 else ground_state(cfg)
+    ph = SlungLoadPhysics(cfg, np.random.default_rng(0), start)
+    for roll, pitch, yaw, thrust in commands:
+        cmd = AttitudeCommand(np.array(q_from_euler(roll, pitch, yaw)), thrust)
+        for _ in range(50):
+            s = ph.step(DT_S, cmd)
+            assert np.all(np.isfinite(s.drone_pos_ned_m)) and np.all(np.isfinite(s.load_vel_ned_m_s))
+            assert float(np.linalg.norm(s.cable_vector_ned_m)) <= cfg.load.cable_length_m + 1e-9
+            assert s.drone_pos_ned_m[2] <= 0.0 and s.load_pos_ned_m[2] <= 0.0
+            assert 0.0 <= s.thrust_n <= cfg.max_thrust_n + 1e-9
