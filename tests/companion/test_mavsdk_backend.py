@@ -120,3 +120,45 @@ def test_signing_key_is_refused(tmp_path: Path) -> None:
 def test_urls() -> None:
     assert mavsdk_url(LinkConfig(local_host="127.0.0.1", local_port=14540)) == "udpin://127.0.0.1:14540"
     assert mavsdk_url(LinkConfig(mode="udpout", remote_host="10.0.0.5", remote_port=14580)) == "udpout://10.0.0.5:14580"
+
+
+async def test_mavsdk_backend_flies_sitl_mock() -> None:
+    """Arm, takeoff, offboard position and land through MAVSDK against the mock vehicle."""
+    vehicle_mod = pytest.importorskip("sitl_mock.vehicle")
+    from sitl_mock.clock import ClockConfig, ClockMode
+    from sitl_mock.mavlink_io import MavlinkConfig
+    from sitl_mock.mocap_link import MocapLinkConfig
+
+    port = free_udp_port()
+    options = vehicle_mod.VehicleOptions(
+        mavlink=MavlinkConfig(bind_port=0, target_port=port),
+        mocap=MocapLinkConfig(enabled=False),
+        clock=ClockConfig(mode=ClockMode.REALTIME, speed_factor=4.0),
+    )
+    async with vehicle_mod.MockVehicle.start(options):
+        link = await MavsdkLink.open(LinkConfig(local_host="127.0.0.1", local_port=port), timeout_s=5.0)
+        streaming = True
+
+        async def stream() -> None:
+            while streaming:
+                link.send_position_target_local_ned(0, pos_ned_m=(0.3, 0.0, -1.0), yaw_rad=0.0)
+                await asyncio.sleep(0.02)
+
+        try:
+            await link.wait_vehicle(5.0)
+            assert await link.read_param("COM_OF_LOSS_T") > 0.0
+            await link.arm()
+            await link.takeoff(1.0)
+            await asyncio.wait_for(_until(lambda: link.vehicle.pos_ned_m[2] < -0.8), 10.0)
+            task = asyncio.create_task(stream())
+            await asyncio.sleep(0.1)
+            await link.set_mode(FlightMode.OFFBOARD)
+            await asyncio.wait_for(_until(lambda: abs(link.vehicle.pos_ned_m[0] - 0.3) < 0.1), 10.0)
+            assert link.vehicle.mode is FlightMode.OFFBOARD
+            streaming = False
+            await task
+            await link.land()
+            await asyncio.wait_for(_until(lambda: not link.vehicle.is_armed), 20.0)
+        finally:
+            streaming = False
+            await link.close()
