@@ -135,6 +135,8 @@ class Autopilot:
         self._landed_since_s: float | None = None
         self._is_fence_breached = False
         self._last_state: VehicleState | None = None
+        self._idle_cache: tuple[float, AttitudeCommand] | None = None
+        self._hold_cache: tuple[guidance.Anchor, Setpoint] | None = None
         self._now_s = 0.0
 
     # ------------------------------------------------------------------ helpers
@@ -398,13 +400,26 @@ class Autopilot:
         return MAV_STATE_ACTIVE if self.is_armed else MAV_STATE_STANDBY
 
     def _idle(self, state: VehicleState) -> AttitudeCommand:
+        """Motors at idle, level at the current heading (cached while the heading holds)."""
         yaw = guidance.yaw_from_q(np.asarray(state.drone_q_wxyz))
-        return AttitudeCommand(q_wxyz=np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), thrust_nd=0.0)
+        cached = self._idle_cache
+        if cached is None or cached[0] != yaw:
+            cached = (yaw, AttitudeCommand.level(0.0, yaw))
+            self._idle_cache = cached
+        return cached[1]
+
+    def _hold(self) -> Setpoint:
+        """The hold setpoint of the current anchor (built once per anchor)."""
+        cached = self._hold_cache
+        if cached is None or cached[0] is not self._anchor:
+            cached = (self._anchor, guidance.hold_setpoint(self._anchor))
+            self._hold_cache = cached
+        return cached[1]
 
     def _offboard_demand(self, state: VehicleState, dt_s: float) -> Setpoint | AttitudeCommand:
         target = self._target
         if target is None:
-            return guidance.hold_setpoint(self._anchor)
+            return self._hold()
         if target.attitude is not None:
             return target.attitude
         assert target.setpoint is not None
@@ -440,4 +455,4 @@ class Autopilot:
             return guidance.altitude_hold_setpoint(
                 self._anchor, float(state.drone_pos_ned_m[2]), p["MPC_Z_P"], p["MPC_Z_VEL_MAX_DN"]
             )
-        return guidance.hold_setpoint(self._anchor)
+        return self._hold()

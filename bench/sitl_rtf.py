@@ -1,0 +1,164 @@
+"""Real-time factor of the mock vehicle: physics alone, the whole vehicle, and lockstep with a client.
+
+Prints ONE JSON object. Three measurements, each simulation seconds per wall second:
+
+* ``physics_only_rtf``: :class:`SlungLoadPhysics` plus :class:`CascadedController`
+  holding a hover, one step per mocap frame (250 Hz), no I/O (target >= 200x);
+* ``vehicle_free_run_rtf``: the whole :class:`MockVehicle` (autopilot, telemetry
+  packed and sent, NatNet frames encoded) in LOCKSTEP with nobody answering, so it
+  free-runs;
+* ``lockstep_client_rtf``: LOCKSTEP with a minimal pymavlink client in another
+  process (:class:`sitl_mock.peer.LockstepPeer`) answering every NatNet frame with
+  one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x).
+
+Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 20]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from sitl_mock.clock import ClockConfig, ClockMode  # noqa: E402
+from sitl_mock.control import CascadedController, Setpoint  # noqa: E402
+from sitl_mock.events import EventKind  # noqa: E402
+from sitl_mock.mavlink_io import MavlinkConfig  # noqa: E402
+from sitl_mock.mocap_link import MocapLinkConfig  # noqa: E402
+from sitl_mock.physics import SlungLoadPhysics, hover_state  # noqa: E402
+from sitl_mock.vehicle import MockVehicle, VehicleOptions  # noqa: E402
+from sitl_mock.vehicle_config import VehicleConfig  # noqa: E402
+
+CLIENT = r"""
+import asyncio, sys
+from pymavlink.dialects.v20 import common as mavlink
+from sitl_mock.mavlink_client import MavlinkClient
+from sitl_mock.peer import LockstepPeer
+
+async def main(mav_port: int, natnet_port: int, frames: int) -> None:
+    client = await MavlinkClient.open(("127.0.0.1", mav_port))
+    done = asyncio.Event()
+
+    def answer(k: int, c: MavlinkClient) -> None:
+        if k == 10:
+            c.send(mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
+        if k == 11:
+            c.send(mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+        c.position_target(k * 4, (0.0, 0.0, -1.0))
+        if k >= frames:
+            done.set()
+
+    peer = await LockstepPeer.open(("127.0.0.1", natnet_port), client, answer)
+    client.position_target(0, (0.0, 0.0, 0.0))
+    async with asyncio.timeout(600):
+        await done.wait()
+    peer.close()
+    client.close()
+
+asyncio.run(main(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])))
+"""
+
+
+def physics_only(cfg: VehicleConfig, seconds: float) -> float:
+    """RTF of physics + controller holding a hover at 1 m."""
+    physics = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -1.0)))
+    controller = CascadedController(cfg)
+    sp = Setpoint(pos_ned_m=np.array([0.0, 0.0, -1.0]))
+    dt = 1.0 / cfg.mocap.rate_hz
+    n = round(seconds / dt)
+    state = physics.state
+    t0 = time.perf_counter()
+    for _ in range(n):
+        state = physics.step(dt, controller.update(state, sp, dt))
+    return n * dt / (time.perf_counter() - t0)
+
+
+async def vehicle_free_run(seconds: float) -> float:
+    """RTF of the whole vehicle, lockstep with nobody answering (free-running)."""
+    options = VehicleOptions(
+        mavlink=MavlinkConfig(bind_port=0, target_port=None),
+        mocap=MocapLinkConfig(command_port=0, data_port_target=None),
+        clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.01),
+    )
+    async with MockVehicle.start(options) as v:
+        assert await v.wait_until(lambda v: v.clock_stats.is_free_running, 5.0)
+        f0, t0 = v.frame, time.perf_counter()
+        assert await v.wait_until(lambda v: v.frame - f0 >= seconds / v.dt_s, 600.0)
+        return (v.frame - f0) * v.dt_s / (time.perf_counter() - t0)
+
+
+async def lockstep_with_client(seconds: float) -> dict[str, float]:
+    """RTF with a pymavlink client process answering every frame."""
+    options = VehicleOptions(
+        mavlink=MavlinkConfig(bind_port=0, target_port=None),
+        mocap=MocapLinkConfig(command_port=0, data_port_target=None),
+        clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.5, lockstep_first_timeout_s=30.0),
+    )
+    async with MockVehicle.start(options) as v:
+        frames = round(seconds / v.dt_s)
+        marks: dict[int, float] = {}
+
+        def mark(k: int, _state: object) -> None:
+            if k in (50, frames):
+                marks[k] = time.perf_counter()
+
+        v.add_frame_listener(mark)
+        env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+        proc = subprocess.Popen(
+            [sys.executable, "-c", CLIENT, str(v.mavlink_address[1]), str(v.natnet_command_address[1]), str(frames)],
+            env=env,
+        )
+        try:
+            ok = await v.wait_until(lambda v: v.frame >= frames, 600.0)
+        finally:
+            proc.wait(timeout=30)
+        assert ok and 50 in marks and frames in marks
+        stats = v.clock_stats
+        flown = v.events.first(EventKind.ARM) is not None and v.mode.name == "OFFBOARD"
+        return {
+            "rtf": (frames - 50) * v.dt_s / (marks[frames] - marks[50]),
+            "answered": stats.answered,
+            "timeouts": stats.timeouts,
+            "frames": frames,
+            "flew_offboard": flown,
+            "altitude_m": float(-v.ground_truth.drone_pos_ned_m[2]),
+        }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulation seconds per measurement")
+    args = ap.parse_args()
+    cfg = VehicleConfig.default()
+    phys = physics_only(cfg, args.seconds)
+    free = asyncio.run(vehicle_free_run(args.seconds))
+    loop = asyncio.run(lockstep_with_client(args.seconds))
+    print(json.dumps({
+        "bench": "sitl_rtf",
+        "frame_rate_hz": cfg.mocap.rate_hz,
+        "sim_seconds": args.seconds,
+        "physics_only_rtf": round(phys, 1),
+        "physics_only_target": 200.0,
+        "vehicle_free_run_rtf": round(free, 1),
+        "lockstep_client_rtf": round(loop["rtf"], 1),
+        "lockstep_client_target": 20.0,
+        "lockstep_frames_answered": loop["answered"],
+        "lockstep_timeouts": loop["timeouts"],
+        "lockstep_flew_offboard": loop["flew_offboard"],
+        "lockstep_altitude_m": round(loop["altitude_m"], 3),
+        "cpus": os.cpu_count(),
+    }))
+
+
+if __name__ == "__main__":
+    main()
