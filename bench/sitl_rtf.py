@@ -30,14 +30,14 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl_mock.clock import ClockConfig, ClockMode  # noqa: E402
-from sitl_mock.control import CascadedController, Setpoint  # noqa: E402
-from sitl_mock.events import EventKind  # noqa: E402
-from sitl_mock.mavlink_io import MavlinkConfig  # noqa: E402
-from sitl_mock.mocap_link import MocapLinkConfig  # noqa: E402
-from sitl_mock.physics import SlungLoadPhysics, hover_state  # noqa: E402
-from sitl_mock.vehicle import MockVehicle, VehicleOptions  # noqa: E402
-from sitl_mock.vehicle_config import VehicleConfig  # noqa: E402
+from sitl_mock.clock import ClockConfig, ClockMode
+from sitl_mock.control import CascadedController, Setpoint
+from sitl_mock.events import EventKind
+from sitl_mock.mavlink_io import MavlinkConfig
+from sitl_mock.mocap_link import MocapLinkConfig
+from sitl_mock.physics import SlungLoadPhysics, hover_state
+from sitl_mock.vehicle import MockVehicle, VehicleOptions
+from sitl_mock.vehicle_config import VehicleConfig
 
 CLIENT = r"""
 import asyncio, sys
