@@ -11,8 +11,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -21,24 +23,27 @@ from sitl_mock.physics import AttitudeCommand, SlungLoadPhysics, hover_state
 from sitl_mock.vehicle_config import DEFAULT_VEHICLE_FILE, VehicleConfig
 
 
-def _physics_only(cfg: VehicleConfig, n: int, dt_s: float) -> float:
+def _timed(fn: Callable[[], None]) -> tuple[float, float]:
+    """Wall-clock and CPU seconds of one call."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def _physics_only(cfg: VehicleConfig, n: int, dt_s: float) -> None:
     ph = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -2.0)))
     cmds = [AttitudeCommand.level(cfg.hover_thrust_nd * (1.0 + 0.01 * math.sin(k / 50.0))) for k in range(256)]
-    t0 = time.perf_counter()
     for k in range(n):
         ph.step(dt_s, cmds[k & 255])
-    return time.perf_counter() - t0
 
 
-def _closed_loop(cfg: VehicleConfig, n: int, dt_s: float) -> float:
+def _closed_loop(cfg: VehicleConfig, n: int, dt_s: float) -> None:
     ph = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -2.0)))
     ctl = CascadedController(cfg)
     sps = [Setpoint(pos_ned_m=np.array([0.5 * math.sin(k / 40.0), 0.0, -2.0])) for k in range(256)]
     s = ph.state
-    t0 = time.perf_counter()
     for k in range(n):
         s = ph.step(dt_s, ctl.update(s, sps[k & 255], dt_s))
-    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -49,8 +54,10 @@ def main() -> None:
     cfg = VehicleConfig.from_yaml(args.vehicle)
     dt_s = 1.0 / cfg.mocap.rate_hz
     n = round(args.seconds / dt_s)
-    phys = min(_physics_only(cfg, n, dt_s) for _ in range(3))
-    loop = min(_closed_loop(cfg, n, dt_s) for _ in range(3))
+    phys_runs = [_timed(lambda: _physics_only(cfg, n, dt_s)) for _ in range(3)]
+    loop_runs = [_timed(lambda: _closed_loop(cfg, n, dt_s)) for _ in range(3)]
+    phys, phys_cpu = min(r[0] for r in phys_runs), min(r[1] for r in phys_runs)
+    loop, loop_cpu = min(r[0] for r in loop_runs), min(r[1] for r in loop_runs)
     substeps = max(1, math.ceil(dt_s / cfg.physics.max_substep_s - 1e-9))
     print(
         json.dumps(
@@ -63,11 +70,16 @@ def main() -> None:
                 "physics_steps_per_s": round(n / phys),
                 "physics_us_per_step": round(phys / n * 1e6, 2),
                 "physics_rtf": round(n * dt_s / phys, 1),
+                "physics_cpu_us_per_step": round(phys_cpu / n * 1e6, 2),
+                "physics_cpu_rtf": round(n * dt_s / phys_cpu, 1),
                 "control_physics_steps_per_s": round(n / loop),
                 "control_physics_us_per_step": round(loop / n * 1e6, 2),
                 "control_physics_rtf": round(n * dt_s / loop, 1),
+                "control_physics_cpu_us_per_step": round(loop_cpu / n * 1e6, 2),
+                "control_physics_cpu_rtf": round(n * dt_s / loop_cpu, 1),
+                "load_average_1min": round(os.getloadavg()[0], 2),
                 "python": platform.python_version(),
-                "note": "best of 3 runs; the machine is shared, so numbers vary with its load",
+                "note": "best of 3 runs; wall-clock numbers vary with the machine's load, CPU time much less",
             }
         )
     )
