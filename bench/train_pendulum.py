@@ -3,10 +3,10 @@
     .venv/bin/python bench/train_pendulum.py [--seed S] [--max-minutes M] [--only ours|sb3]
 
 Both train the nominal normalized pendulum (:class:`policies.envs.PendulumSwingUp`,
-the same dynamics and reward) with the same hyperparameters: the paper's
-400-300 networks, Adam 1e-4 (actor) / 1e-3 (critic), gamma 0.99, Gaussian
-exploration noise of variance 0.6, batch 256, tau 0.005, rewards scaled by
-0.01 inside the critic, 12 800 random warm-up transitions. They differ where
+the same dynamics, observation ``[cos, sin, rate]`` and reward) with the same
+hyperparameters: the paper's 400-300 networks, Adam 1e-4 (actor) / 1e-3
+(critic), gamma 0.99, Gaussian exploration noise of variance 0.6, batch 256,
+tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. They differ where
 the trainers differ: ours steps 32 copies as one numpy batch and makes 0.125
 updates per transition; SB3 steps one environment and makes one update per
 transition (its default, train_freq=1, gradient_steps=1), and its critic
@@ -41,13 +41,14 @@ LIMIT = 30.0
 
 
 def _evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
-    spec = PolicySpec(act=act, homogeneous=True, action_limit_nd=LIMIT, dt_tau=0.05)
+    spec = PolicySpec(act=act, homogeneous=True, action_limit_nd=LIMIT, dt_tau=0.05,
+                      observation=("cos_theta", "sin_theta", "theta_rate_nd"))
     return pendulum_success_eval(spec, CASES, STARTS)
 
 
 def run_ours(seed: int, max_s: float) -> dict[str, Any]:
     """This trainer until its first successful evaluation (or the time budget)."""
-    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=32))
+    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=32, trig_observation=True))
     t0 = time.perf_counter()
 
     def evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
@@ -56,7 +57,7 @@ def run_ours(seed: int, max_s: float) -> dict[str, Any]:
             raise TimeoutError
         return res
 
-    cfg = ddpg.DDPGConfig(seed=seed, total_env_steps=2_000_000, reward_scale=0.01,
+    cfg = ddpg.DDPGConfig(seed=seed, total_env_steps=2_000_000, actor_out_init=None,
                           eval_every_env_steps=12_800, stop_after_successes=1, progress=False)
     try:
         res = ddpg.train(env, cfg, evaluate=evaluate)
@@ -69,7 +70,6 @@ def run_ours(seed: int, max_s: float) -> dict[str, Any]:
 
 def run_sb3(seed: int, max_s: float) -> dict[str, Any]:
     """Stable-Baselines3 DDPG with the same hyperparameters, same evaluation."""
-    from gymnasium.wrappers import TransformReward
     from stable_baselines3 import DDPG
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
@@ -82,7 +82,7 @@ def run_sb3(seed: int, max_s: float) -> dict[str, Any]:
                 g["lr"] = 1e-3
 
     torch.set_num_threads(1)
-    env = TransformReward(PendulumSwingUp(), lambda r: 0.01 * r)
+    env = PendulumSwingUp(PendulumEnvConfig(trig_observation=True))
     model = TwoRates("MlpPolicy", env, learning_rate=1e-3, buffer_size=1_000_000,
                      learning_starts=12_800, batch_size=256, tau=0.005, gamma=0.99,
                      train_freq=1, gradient_steps=1, seed=seed, device="cpu",
