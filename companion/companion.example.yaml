@@ -55,8 +55,7 @@ mission:
   target_load_ned_m: [1.10355, 0.0, -1.14645]  # where the load should be at its first swing
   target_offset_nd: [2.2071067811865475, 0.7071067811865476]  # target from the drone start, in units of l (along, down)
   settle_swing_rad: 0.02      # settled: both swing angles below this ...
-  settle_rate_rad_s: 0.05     # ... and their rates below this ...
-  settle_dwell_s: 0.5         # ... for this long (the swing is actively damped meanwhile)
+  settle_dwell_s: 0.5         # ... for a full swing period, and at least this long (the swing is actively damped)
   settle_timeout_s: 20.0
   swing_duration_tau: 25.0    # policy phase, in normalized time (physical: x sqrt(l/g))
   hold_s: 2.0                 # hold before landing (also after an abort)

@@ -286,11 +286,9 @@ class MissionConfig:
     target_offset_nd: tuple[float, float] = (1.5 + math.sin(math.pi / 4), math.cos(math.pi / 4))
     """Target relative to the drone's start in units of l: (along the axis, down)."""
     settle_swing_rad: float = 0.02
-    """Settled when both swing angles stay below this..."""
-    settle_rate_rad_s: float = 0.05
-    """...and their rates below this..."""
+    """Settled when both swing angles stay below this (rad)..."""
     settle_dwell_s: float = 0.5
-    """...for this long."""
+    """...for a full swing period 2 pi sqrt(l/g), and at least this long."""
     settle_timeout_s: float = 20.0
     """Abort (hold, land) when the swing does not settle in time."""
     swing_duration_tau: float = 25.0
@@ -305,11 +303,7 @@ class MissionConfig:
         norm = math.hypot(ax[0], ax[1])
         _require(abs(ax[2]) < 1e-9, "swing_axis_ned", f"must be horizontal (z = 0), got {ax}")
         _require(norm > 1e-6, "swing_axis_ned", "must not be zero")
-        _require(
-            self.settle_swing_rad > 0 and self.settle_rate_rad_s > 0,
-            "settle_swing_rad",
-            "settle thresholds must be > 0",
-        )
+        _require(self.settle_swing_rad > 0, "settle_swing_rad", "must be > 0")
         _require(self.settle_dwell_s >= 0, "settle_dwell_s", "must be >= 0")
         _require(self.settle_timeout_s > 0, "settle_timeout_s", "must be > 0")
         _require(self.swing_duration_tau > 0, "swing_duration_tau", "must be > 0")

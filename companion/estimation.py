@@ -339,3 +339,84 @@ def with_cable_length(est: Estimate, length_m: float, sigma_m: float, valid: boo
     return replace(
         est, cable_length_m=length_m, cable_length_sigma_m=sigma_m, cable_length_valid=valid
     )
+
+
+# --------------------------------------------------------------------------- cable + wrapper
+
+
+@dataclass(frozen=True, slots=True)
+class CableReading:
+    """The cable length the homogenization uses, and both estimates for the logs."""
+
+    length_m: float
+    sigma_m: float
+    is_valid: bool
+    confidence: float
+    geometric_m: float = math.nan
+    dynamic_m: float = math.nan
+
+
+class CableSource(Protocol):
+    """Anything that turns frames into a :class:`CableReading` (see :mod:`policies.cable`)."""
+
+    def update(
+        self,
+        t_s: float,
+        drone_pos_ned_m: Array | None,
+        drone_q_wxyz: Array | None,
+        load_pos_ned_m: Array | None,
+        est: Estimate | None,
+    ) -> CableReading: ...
+
+
+@dataclass(frozen=True, slots=True)
+class ConfiguredCable:
+    """The configured length, taken as measured (``policy.cable_length_source: configured``)."""
+
+    length_m: float
+
+    def update(
+        self,
+        t_s: float,
+        drone_pos_ned_m: Array | None,
+        drone_q_wxyz: Array | None,
+        load_pos_ned_m: Array | None,
+        est: Estimate | None,
+    ) -> CableReading:
+        """Always the configured value, valid, full confidence."""
+        return CableReading(self.length_m, 0.0, True, 1.0)
+
+
+class Estimator:
+    """Thin stateful wrapper: the pure :func:`estimate_update` plus a cable source."""
+
+    def __init__(self, params: EstimationParams, cable: CableSource) -> None:
+        self.params = params
+        self.cable = cable
+        self.state = EstimatorState()
+        self.last: Estimate | None = None
+        self.last_cable = CableReading(math.nan, math.nan, False, 0.0)
+
+    def update(
+        self,
+        t_s: float,
+        drone_pos_ned_m: Array | None,
+        drone_q_wxyz: Array | None,
+        load_pos_ned_m: Array | None,
+    ) -> Estimate:
+        """Fuse one frame (``None`` for an untracked body) and return the estimate at ``t_s``."""
+        reading = self.cable.update(t_s, drone_pos_ned_m, drone_q_wxyz, load_pos_ned_m, self.last)
+        self.last_cable = reading
+        self.state, est = estimate_update(
+            self.state,
+            t_s,
+            drone_pos_ned_m,
+            drone_q_wxyz,
+            load_pos_ned_m,
+            self.params,
+            (reading.length_m, reading.sigma_m, reading.is_valid),
+            reading.geometric_m,
+            reading.dynamic_m,
+        )
+        self.last = est
+        return est

@@ -41,7 +41,7 @@ E_Z = np.array([0.0, 0.0, 1.0])
 class PositionTarget:
     """SET_POSITION_TARGET_LOCAL_NED content. ``None`` fields are ignored (type_mask)."""
 
-    pos_ned_m: Array
+    pos_ned_m: Array | None
     vel_ned_m_s: Array | None
     acc_ned_m_s2: Array | None
     yaw_rad: float
@@ -222,6 +222,8 @@ def limit_tilt_accel(acc_ned_m_s2: Array, limits: Limits) -> Array:
 
 def clamp_to_geofence(sp: PositionTarget, limits: Limits) -> PositionTarget:
     """Position inside the fence minus the margin; at a clamped face, no outward vel/acc."""
+    if sp.pos_ned_m is None:
+        return sp
     lo = limits.fence_min_ned_m + limits.margin_m
     hi = limits.fence_max_ned_m - limits.margin_m
     pos = np.clip(sp.pos_ned_m, lo, hi)

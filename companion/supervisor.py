@@ -180,7 +180,7 @@ class SupervisorParams:
     arrive_radius_m: float = 0.05
     arrive_speed_m_s: float = 0.1
     settle_swing_rad: float = 0.02
-    settle_rate_rad_s: float = 0.05
+    """Both swing angles below this for a full swing period (and ``settle_dwell_s``) = settled."""
     settle_dwell_s: float = 0.5
     settle_timeout_s: float = 20.0
     swing_duration_tau: float = 25.0
@@ -301,12 +301,15 @@ def _near(pos: Array, target: Array | None, vel: Array, p: SupervisorParams) -> 
 
 
 def _settled(est: Estimate, p: SupervisorParams) -> bool:
-    if not est.swing_valid:
-        return False
-    return bool(
-        np.all(np.abs(est.swing_rad) < p.settle_swing_rad)
-        and np.all(np.abs(est.swing_rate_rad_s) < p.settle_rate_rad_s)
-    )
+    """Both swing angles below the threshold (held for a full period: see :func:`_settle_dwell_s`)."""
+    return est.swing_valid and bool(np.all(np.abs(est.swing_rad) < p.settle_swing_rad))
+
+
+def _settle_dwell_s(est: Estimate, p: SupervisorParams) -> float:
+    """A full swing period ``2 pi sqrt(l/g)`` (and at least ``settle_dwell_s``): angles that stay
+    small for a whole period mean a small amplitude, without differentiating noisy angles."""
+    l = est.cable_length_m if est.cable_length_valid else float(np.mean(p.validity.cable_length_m))
+    return max(p.settle_dwell_s, 2.0 * math.pi * math.sqrt(l / p.g_m_s2))
 
 
 def derive_event(
@@ -387,7 +390,9 @@ def derive_event(
             return Event.ABORT, AbortReason.TIMEOUT, "go to start"
         return None
     if ph is Phase.SETTLE:
-        if math.isfinite(s.settled_since_t_s) and t - s.settled_since_t_s >= p.settle_dwell_s:
+        if math.isfinite(s.settled_since_t_s) and t - s.settled_since_t_s >= _settle_dwell_s(
+            est, p
+        ):
             _, bad = _cable_for_swing(obs, p)
             if bad is not None:
                 return Event.ABORT, bad[0], bad[1]

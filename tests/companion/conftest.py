@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -143,3 +143,38 @@ def make_artifact(
     return save_artifact(
         root / name, manifest, {k: v.astype(np.float32) for k, v in layers.items()}
     )
+
+
+# --------------------------------------------------------------------------- a first-swing test policy
+
+FIRST_SWING_PROFILE = (0.3546527860048576, 1.948928351411487, 2.391394265213095)
+"""(A, tau_1, tau_2): accelerate at A for tau_1, decelerate at -A tau_1/tau_2 for tau_2 (in g
+and normalized time), which stops the drone at D = 1.5. Found by a Nelder-Mead search on the
+normalized driver-load with the acceleration input (``driver_load_accel_rhs`` at l = g = 1,
+zero-order hold at dt_tau): the load's first swing passes within 1e-8 l of
+T = (1.5 + sin 45°, cos 45°), as the load swings 45° ahead while the drone stops."""
+
+
+def first_swing_policy(
+    dt_tau: float = 0.02 * math.sqrt(9.81 / 0.5),
+) -> Callable[[np.ndarray], np.ndarray]:
+    """A normalized acceleration policy for tests: the open-loop first-swing profile, then a
+    damping feedback in z (``u = -2 zeta z2 - kp (z3 - z3_end) - kd z4``).
+
+    Each call is one sample (the runner calls it once per sample period), so the sample
+    count is the normalized time: the same profile at any cable length (Theorem 2)."""
+    a1, t1, t2 = FIRST_SWING_PROFILE
+    a2 = -a1 * t1 / t2
+    calls = [0]
+
+    def act(z: np.ndarray) -> np.ndarray:
+        tau = calls[0] * dt_tau
+        calls[0] += 1
+        if tau < t1:
+            return np.array([a1])
+        if tau < t1 + t2:
+            return np.array([a2])
+        u = -1.0 * z[1] - 0.3 * (z[2] - 1.5) - 0.8 * z[3]
+        return np.array([min(max(u, -0.5), 0.5)])
+
+    return act

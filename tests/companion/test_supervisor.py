@@ -166,7 +166,11 @@ def test_nominal_mission_walks_every_phase_in_order(sup_params: SupervisorParams
     tick(pos=(0.0, 0.0, -1.5))
     assert s.phase is Phase.SETTLE
     tick(swing=(0.1, 0.0))  # still swinging
-    for _ in range(int(0.2 / DT) + 2):
+    period_s = 2.0 * math.pi * math.sqrt(0.5 / 9.81)  # angles small for a full period
+    for _ in range(int(period_s / DT) - 5):
+        tick()
+    assert s.phase is Phase.SETTLE
+    for _ in range(10):
         tick()
     assert s.phase is Phase.SWING
     assert s.cable_length_m == 0.5
@@ -318,16 +322,17 @@ def test_refuses_to_swing_outside_the_validity(
     length: float, valid: bool, reason: AbortReason, sup_params: SupervisorParams
 ) -> None:
     s = in_phase(Phase.SETTLE)
-    s, phases = run(s, sup_params, 0.0, int(0.4 / DT), cable_length_m=length, cable_valid=valid)
+    s, phases = run(s, sup_params, 0.0, int(4.0 / DT), cable_length_m=length, cable_valid=valid)
     assert Phase.SWING not in phases
-    assert phases[-1] is Phase.HOLD
+    assert phases[phases.index(Phase.HOLD) :][-1] in (Phase.HOLD, Phase.LAND)
     assert s.abort is reason
 
 
 def test_low_cable_confidence_refuses_to_swing(sup_params: SupervisorParams) -> None:
     s = in_phase(Phase.SETTLE)
-    s, phases = run(s, sup_params, 0.0, int(0.4 / DT), cable_confidence=0.1)
-    assert phases[-1] is Phase.HOLD and s.abort is AbortReason.CABLE_UNMEASURED
+    s, phases = run(s, sup_params, 0.0, int(2.0 / DT), cable_confidence=0.1)
+    assert Phase.HOLD in phases and Phase.SWING not in phases
+    assert s.abort is AbortReason.CABLE_UNMEASURED
 
 
 def test_settle_waits_for_a_quiet_swing_and_times_out(sup_params: SupervisorParams) -> None:

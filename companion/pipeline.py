@@ -1,0 +1,321 @@
+"""One frame through the whole companion: estimate -> supervisor -> policy -> setpoint.
+
+:class:`FlightPipeline` is synchronous and deterministic: it reads one
+:class:`FrameInput` (a mocap frame, or a tick while frames are missing) and the
+vehicle's state (:class:`VehicleView`), and returns exactly one setpoint
+(:class:`StepOutput`), stamped with the frame's time. The async shell
+(:mod:`companion.daemon`) feeds it, sends its setpoint, runs the slow commands
+(preflight, arm, land) that the phase asks for, and reports their results back
+through :attr:`FlightPipeline.commands`.
+
+Per phase: on the ground (connect, preflight, arm, idle) and while landing, an
+explicit position hold where the drone is (zero velocity before it was ever
+seen); take-off, go-to-start and settle follow a velocity-limited reference
+(:func:`companion.setpoints.transfer_accel`) with the swing actively damped on the
+way and at the start; the swing flies the homogenized policy; hold is a
+position-only hold at the supervisor's hold point. Every position target passes
+the geofence clamp and the tilt limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from companion.config import CompanionConfig, ControlMode
+from companion.estimation import (
+    CableSource,
+    Estimate,
+    EstimationParams,
+    Estimator,
+)
+from companion.homogenized import PolicyCommand, PolicyRunner, SwingState
+from companion.setpoints import (
+    AttitudeParams,
+    AttitudeTarget,
+    Limits,
+    PositionTarget,
+    Reference,
+    Setpoint,
+    TransferGains,
+    attitude_setpoint,
+    hold_setpoint,
+    limit_position_target,
+    reference_step,
+    swing_damping_accel,
+    swing_reference_accel,
+    trajectory_setpoint,
+    transfer_accel,
+)
+from companion.supervisor import (
+    Decision,
+    Observation,
+    Phase,
+    SupervisorParams,
+    SupervisorState,
+    supervisor_step,
+)
+
+Array = NDArray[np.float64]
+PHASE_INDEX = {p: i for i, p in enumerate(Phase)}
+
+
+@dataclass(frozen=True, slots=True)
+class FrameInput:
+    """One frame, already in NED; ``None`` for an untracked body."""
+
+    t_s: float
+    """Mocap time of the frame (or of the tick, for a synthetic one)."""
+    frame_number: int
+    drone_pos_ned_m: Array | None
+    drone_q_wxyz: Array | None
+    load_pos_ned_m: Array | None
+    is_synthetic: bool = False
+    """A tick while no frame arrived (nothing tracked)."""
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleView:
+    """The autopilot's state as the link last heard it."""
+
+    link_up: bool
+    armed: bool
+    in_offboard: bool
+    landed: bool
+
+
+@dataclass
+class CommandResults:
+    """Results of the async commands, written by the daemon, read at the next frame."""
+
+    preflight_ok: bool | None = None
+    preflight_message: str = ""
+    arm_failed: bool = False
+    stop_requested: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class StepOutput:
+    """What one frame produced."""
+
+    t_s: float
+    time_boot_ms: int
+    setpoint: Setpoint
+    decision: Decision
+    estimate: Estimate
+    policy: PolicyCommand | None
+
+
+def yaw_of(q_wxyz: Array) -> float:
+    """Heading (rad) of a body-to-NED quaternion."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def supervisor_params_from(cfg: CompanionConfig, runner: PolicyRunner) -> SupervisorParams:
+    """The phase machine's parameters from the configuration and the policy's validity."""
+    m, s = cfg.mission, cfg.safety
+    return SupervisorParams(
+        validity=runner.validity_range(s.validity_margin),
+        mass_ratio=cfg.vehicle.mass_ratio,
+        axis_ned=np.array(m.axis_unit_ned),
+        target_load_ned_m=np.array(m.target_load_ned_m),
+        target_offset_nd=m.target_offset_nd,
+        fence_min_ned_m=np.array(s.geofence.min_ned_m),
+        fence_max_ned_m=np.array(s.geofence.max_ned_m),
+        takeoff_altitude_m=cfg.vehicle.takeoff_altitude_m,
+        arrive_radius_m=m.arrive_radius_m,
+        settle_swing_rad=m.settle_swing_rad,
+        settle_dwell_s=m.settle_dwell_s,
+        settle_timeout_s=m.settle_timeout_s,
+        swing_duration_tau=m.swing_duration_tau,
+        hold_s=m.hold_s,
+        stale_frames_hold=s.stale_frames_hold,
+        stale_s_land=s.stale_s_land,
+        tilt_breach_rad=math.radians(s.tilt_max_deg + 10.0),
+        min_cable_confidence=s.min_cable_confidence,
+        takeoff_timeout_s=3.0 * cfg.vehicle.takeoff_altitude_m / cfg.vehicle.takeoff_speed_m_s
+        + 10.0,
+    )
+
+
+@dataclass
+class _Memory:
+    ref: Reference | None = None
+    acc_ned_m_s2: Array = field(default_factory=lambda: np.zeros(3))
+    swing: SwingState | None = None
+    yaw_rad: float = 0.0
+    last_policy: PolicyCommand | None = None
+
+
+class FlightPipeline:
+    """See the module docstring."""
+
+    def __init__(self, cfg: CompanionConfig, runner: PolicyRunner, cable: CableSource) -> None:
+        self.cfg = cfg
+        self.runner = runner
+        v, s = cfg.vehicle, cfg.safety
+        self.axis_ned = np.array(cfg.mission.axis_unit_ned)
+        self.estimator = Estimator(
+            EstimationParams(
+                swing_axis_ned=self.axis_ned,
+                attachment_offset_body_m=np.array(v.attachment_offset_body_m),
+                mass_ratio=v.mass_ratio,
+                configured_cable_length_m=v.cable_length_m,
+                min_cable_confidence=s.min_cable_confidence,
+            ),
+            cable,
+        )
+        self.params = supervisor_params_from(cfg, runner)
+        self.limits = Limits(
+            fence_min_ned_m=np.array(s.geofence.min_ned_m),
+            fence_max_ned_m=np.array(s.geofence.max_ned_m),
+            margin_m=s.geofence_margin_m,
+            tilt_max_rad=math.radians(s.tilt_max_deg),
+        )
+        self.takeoff_gains = TransferGains(
+            max_speed_m_s=v.takeoff_speed_m_s, max_acc_m_s2=2.0, swing_damping=0.0
+        )
+        self.transfer_gains = TransferGains(max_speed_m_s=v.max_speed_m_s, max_acc_m_s2=2.5)
+        self.attitude = AttitudeParams(
+            M_kg=v.drone_mass_kg, m_kg=v.load_mass_kg, hover_thrust_nd=v.hover_thrust_nd
+        )
+        self.supervisor = SupervisorState()
+        self.commands = CommandResults()
+        self._mem = _Memory()
+
+    @property
+    def phase(self) -> Phase:
+        """The current phase."""
+        return self.supervisor.phase
+
+    def step(self, inp: FrameInput, vehicle: VehicleView) -> StepOutput:
+        """One frame: exactly one setpoint, stamped ``time_boot_ms = round(t_s * 1000)``."""
+        est = self.estimator.update(
+            inp.t_s, inp.drone_pos_ned_m, inp.drone_q_wxyz, inp.load_pos_ned_m
+        )
+        c = self.commands
+        obs = Observation(
+            estimate=est,
+            link_up=vehicle.link_up,
+            armed=vehicle.armed,
+            in_offboard=vehicle.in_offboard,
+            landed=vehicle.landed,
+            preflight_ok=c.preflight_ok,
+            preflight_message=c.preflight_message,
+            arm_failed=c.arm_failed,
+            stop_requested=c.stop_requested,
+            cable_confidence=self.estimator.last_cable.confidence,
+        )
+        self.supervisor, decision = supervisor_step(self.supervisor, obs, self.params)
+        if decision.entered:
+            self._on_enter(decision.phase, est)
+        setpoint, policy = self._setpoint(est)
+        return StepOutput(
+            t_s=inp.t_s,
+            time_boot_ms=max(0, round(inp.t_s * 1000.0)) & 0xFFFFFFFF,
+            setpoint=setpoint,
+            decision=decision,
+            estimate=est,
+            policy=policy,
+        )
+
+    # ---------------------------------------------------------------- phases
+
+    def _here(self, est: Estimate) -> Array | None:
+        if est.drone_valid and np.all(np.isfinite(est.drone_pos_ned_m)):
+            return est.drone_pos_ned_m
+        return self.supervisor.last_good_pos_ned_m
+
+    def _on_enter(self, phase: Phase, est: Estimate) -> None:
+        mem, s, t = self._mem, self.supervisor, est.t_s
+        if phase is Phase.TAKEOFF:
+            here = self._here(est)
+            pos = here.copy() if here is not None else np.zeros(3)
+            mem.ref = Reference(pos, np.zeros(3), t)
+            mem.acc_ned_m_s2 = np.zeros(3)
+            mem.yaw_rad = yaw_of(est.drone_q_wxyz)
+        elif phase is Phase.SWING:
+            assert s.start_ned_m is not None
+            mem.swing = self.runner.begin(t, s.start_ned_m, s.cable_length_m)
+        elif phase is Phase.HOLD:
+            hold = s.hold_ned_m if s.hold_ned_m is not None else self._here(est)
+            if hold is not None:
+                mem.ref = Reference(hold.copy(), np.zeros(3), t)
+            mem.acc_ned_m_s2 = np.zeros(3)
+            mem.swing = None
+
+    def _advance(self, t_s: float) -> Reference:
+        mem = self._mem
+        assert mem.ref is not None
+        mem.ref = reference_step(mem.ref, mem.acc_ned_m_s2, t_s)
+        return mem.ref
+
+    def _setpoint(self, est: Estimate) -> tuple[Setpoint, PolicyCommand | None]:
+        phase, mem, s = self.supervisor.phase, self._mem, self.supervisor
+        t = est.t_s
+        if (
+            phase in (Phase.TAKEOFF, Phase.GO_TO_START, Phase.SETTLE, Phase.SWING)
+            and mem.ref is None
+        ):
+            here = self._here(est)
+            mem.ref = Reference(here.copy() if here is not None else np.zeros(3), np.zeros(3), t)
+        if phase is Phase.TAKEOFF:
+            ref = self._advance(t)
+            target = s.takeoff_ned_m if s.takeoff_ned_m is not None else ref.pos_ned_m
+            mem.acc_ned_m_s2 = transfer_accel(ref, target, self.takeoff_gains)
+            return self._position(ref), None
+        if phase in (Phase.GO_TO_START, Phase.SETTLE):
+            ref = self._advance(t)
+            assert s.start_ned_m is not None
+            damping = None
+            if est.swing_valid:
+                l = (
+                    est.cable_length_m
+                    if est.cable_length_valid
+                    else self.cfg.vehicle.cable_length_m
+                )
+                damping = swing_damping_accel(
+                    est.swing_rate_rad_s, self.axis_ned, l, self.transfer_gains.swing_damping
+                )
+            mem.acc_ned_m_s2 = transfer_accel(ref, s.start_ned_m, self.transfer_gains, damping)
+            return self._position(ref), None
+        if phase is Phase.SWING and mem.swing is not None:
+            return self._swing(est)
+        if phase is Phase.HOLD and mem.ref is not None:
+            return hold_setpoint(mem.ref.pos_ned_m, mem.yaw_rad, self.limits), None
+        here = self._here(est)
+        if here is None:  # never seen the drone: hold still wherever it is
+            return PositionTarget(None, np.zeros(3), None, mem.yaw_rad, True), None
+        return hold_setpoint(here, mem.yaw_rad, self.limits), None
+
+    def _position(self, ref: Reference) -> PositionTarget:
+        sp = trajectory_setpoint(ref, self._mem.acc_ned_m_s2, self._mem.yaw_rad)
+        return limit_position_target(sp, self.limits)
+
+    def _swing(self, est: Estimate) -> tuple[Setpoint, PolicyCommand]:
+        mem, s = self._mem, self.supervisor
+        assert mem.swing is not None and s.start_ned_m is not None
+        offset = self.params.target_load_ned_m - s.start_ned_m
+        target_m = (float(np.dot(offset, self.axis_ned)), float(offset[2]))
+        mem.swing, cmd = self.runner.step(mem.swing, est, self.axis_ned, target_m)
+        mem.last_policy = cmd
+        ref = self._advance(est.t_s)
+        acc = swing_reference_accel(cmd.accel_m_s2, self.axis_ned, ref, s.start_ned_m)
+        mem.acc_ned_m_s2 = acc
+        if self.cfg.policy.mode is ControlMode.ATTITUDE and est.drone_vel_valid:
+            att: AttitudeTarget = attitude_setpoint(
+                cmd.force_n,
+                self.axis_ned,
+                ref,
+                est.drone_pos_ned_m,
+                est.drone_vel_ned_m_s,
+                mem.yaw_rad,
+                self.attitude,
+                self.limits,
+            )
+            return att, cmd
+        return self._position(ref), cmd
