@@ -96,6 +96,13 @@ class MavlinkLink(SetpointEncoder):
         self._tasks: list[asyncio.Task[None]] = []
         self._counters_extra = {"command_retries": 0, "command_timeouts": 0}
         self._closed = False
+        self.heartbeat_gate: Callable[[], bool] | None = None
+        """When set, the periodic HEARTBEAT goes out only while ``heartbeat_gate()`` is True.
+
+        ArduPilot's GCS failsafe watches the companion's heartbeats, and GUIDED position
+        targets never time out: gate the heartbeat on the control loop's proof of life
+        (e.g. "a setpoint left within the last 0.5 s") so a hung loop stops it."""
+        self.heartbeats_withheld = 0
 
     # ---------------------------------------------------------------- lifecycle
     @classmethod
@@ -259,7 +266,11 @@ class MavlinkLink(SetpointEncoder):
         while True:
             now = loop.time()
             if now >= next_heartbeat:
-                self.send_heartbeat()
+                gate = self.heartbeat_gate
+                if gate is None or gate():
+                    self.send_heartbeat()
+                else:
+                    self.heartbeats_withheld += 1
                 next_heartbeat = max(next_heartbeat + period_s, now)
             self._tracker.refresh_alive()
             await asyncio.sleep(min(_WATCH_PERIOD_S, max(next_heartbeat - loop.time(), 0.0)))
@@ -291,7 +302,8 @@ class MavlinkLink(SetpointEncoder):
         """Send COMMAND_LONG and wait for its ACCEPTED ack (resends with confirmation+1).
 
         Raises :class:`CommandRejectedError` on any other result and :class:`CommandTimeoutError`
-        when no answer came after every retry. An IN_PROGRESS ack extends the wait.
+        when no answer came after every retry. After an IN_PROGRESS ack the link stops
+        resending and waits up to 10 more per-try timeouts for the final result.
         """
         name = _enum_name("MAV_CMD", command)
         p = [*map(float, params), *([0.0] * 7)][:7]
@@ -330,8 +342,8 @@ class MavlinkLink(SetpointEncoder):
                 async with asyncio.timeout(per_try_s):
                     return await asyncio.shield(fut)
             except TimeoutError:
+                # once the vehicle said IN_PROGRESS, wait (bounded) instead of resending
                 if self._ack_in_progress and in_progress_waits < _MAX_IN_PROGRESS_WAITS:
-                    self._ack_in_progress = False
                     in_progress_waits += 1
                     continue
                 attempt += 1

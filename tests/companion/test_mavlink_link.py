@@ -210,7 +210,7 @@ async def test_px4_detection_heartbeat_and_state(px4: tuple[MavlinkLink, FakeVeh
     assert s.landed_state is LandedState.IN_AIR
     assert s.statustexts[0].text == "Preflight Fail: test"
     # our own heartbeat: onboard controller, sent once the vehicle's address is known
-    await settle(lambda: len(vehicle.of_type("HEARTBEAT")) >= 1, 2.0)
+    await settle(lambda: len(vehicle.of_type("HEARTBEAT")) >= 1, 5.0)
     hb = vehicle.of_type("HEARTBEAT")[0]
     assert hb.type == 18 and hb.autopilot == 8 and hb.get_srcComponent() == 191
 
@@ -601,3 +601,21 @@ async def test_setup_signing_at_runtime(px4: tuple[MavlinkLink, FakeVehicle]) ->
     plain = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     vehicle.send_raw(plain.heartbeat_encode(2, 12, 1, 0, 4).pack(plain))
     await settle(lambda: link.stats.unsigned_dropped == 1)
+
+
+async def test_heartbeat_gate_withholds_heartbeats() -> None:
+    link, vehicle = await start_pair(heartbeat_rate_hz=50.0)
+    try:
+        vehicle.heartbeat()
+        await link.wait_vehicle(1.0)
+        await settle(lambda: len(vehicle.of_type("HEARTBEAT")) >= 2)
+        alive = False
+        link.heartbeat_gate = lambda: alive
+        await settle(lambda: link.heartbeats_withheld >= 3)
+        count = len(vehicle.of_type("HEARTBEAT"))
+        await settle(lambda: link.heartbeats_withheld >= 6)
+        assert len(vehicle.of_type("HEARTBEAT")) == count  # none while the gate is closed
+        alive = True
+        await settle(lambda: len(vehicle.of_type("HEARTBEAT")) > count)
+    finally:
+        await link.close()

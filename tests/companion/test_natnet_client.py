@@ -211,7 +211,9 @@ async def test_gaps_and_staleness(pair: tuple[NatNetClient, FakeMotive]) -> None
     await client.next_frame(1.0)
     assert client.stats.gaps == 2 and client.stats.lost_frames == 3
     assert not client.is_stale()
-    await asyncio.sleep(0.15)
+    async with asyncio.timeout(2.0):
+        while client.stats.stale == 0:
+            await asyncio.sleep(0.01)
     assert client.is_stale() and client.stats.stale == 1
     server.send(pack_frame(server.version, 3, scene, 0.004))
     await client.next_frame(1.0)
