@@ -14,6 +14,8 @@ table of :mod:`sitl_mock.modes`; the guards PX4 applies are here:
 * no setpoint for COM_OF_LOSS_T in OFFBOARD: hold for COM_FAIL_ACT_T (back to
   OFFBOARD if the stream returns meanwhile), then COM_OBL_RC_ACT;
 * a box geofence (GF_BOX_*, GF_MAX_VER_DIST) with GF_ACTION;
+* without GNSS (``SYS_HAS_GPS = 0``), external vision silent for VISION_LOSS_S in
+  flight: position lost, land;
 * auto-disarm COM_DISARM_LAND seconds after a landing.
 
 STATUSTEXTs go to :attr:`Autopilot.outbox`; every decision is logged in the
@@ -63,6 +65,8 @@ GEOFENCE_HOLD_MARGIN_M = 0.3
 """A geofence Hold stops this far inside the box (so it does not sit on the boundary)."""
 VISION_MAX_AGE_S = 0.2
 """... and its newest sample is younger than this."""
+VISION_LOSS_S = 0.5
+"""Without GNSS, no vision sample for this long in flight is a position loss (failsafe: land)."""
 
 LANDED_ON_GROUND = 1
 LANDED_IN_AIR = 2
@@ -309,6 +313,18 @@ class Autopilot:
         ):
             self._offboard_action(now_s, state)
 
+    def _check_position_source(self, now_s: float, state: VehicleState) -> None:
+        """No GNSS and external vision silent in flight: PX4 loses its position and descends."""
+        if self.params.get_int("SYS_HAS_GPS") == 1 or not self.is_armed or state.landed:
+            return
+        if self.vision.age_s(now_s) <= VISION_LOSS_S:
+            return
+        if self.failsafe is not None and self.failsafe.reason == "position":
+            return
+        self._start_failsafe("position", now_s, state, "Failsafe: no position (vision lost), landing")
+        self.failsafe = Failsafe("position", now_s, True)
+        self._apply(Event.FAILSAFE_LAND, now_s, state, "position lost")
+
     def _check_geofence(self, now_s: float, state: VehicleState) -> None:
         if not self.is_armed or state.landed:
             return
@@ -435,6 +451,7 @@ class Autopilot:
         self._last_state = state
         self._now_s = now_s
         self._check_offboard(now_s, state)
+        self._check_position_source(now_s, state)
         self._check_geofence(now_s, state)
         self._check_progress(now_s, state)
         self._check_landing(now_s, state)

@@ -134,6 +134,7 @@ def summary(v: MockVehicle) -> dict[str, Any]:
             "timeouts": stats.timeouts,
             "free_run_frames": stats.free_run_frames,
             "overruns": stats.overruns,
+            "unanswerable": stats.unanswerable,
         },
     }
 

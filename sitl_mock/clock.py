@@ -14,7 +14,9 @@ with a seed. What differs is what paces the frames:
   ``time_boot_ms`` equal to the frame's timestamp. If the peer stays silent past
   the bound the vehicle *free-runs* (advances without waiting) until setpoints
   come back, so offboard-loss failsafes still fire quickly in simulation time.
-  ``free_run_max_rtf`` optionally caps the free-running speed. Before frame 1
+  ``free_run_max_rtf`` optionally caps the free-running speed. A frame that
+  never reached the peer (lost by the emitter, mocap dropped, no client yet)
+  is not waited for. Before frame 1
   the vehicle may wait (``lockstep_first_timeout_s``) for a peer to appear:
   the peer's first setpoint (its hello) starts the simulation, so a run that
   starts with its peer repeats exactly.
@@ -69,6 +71,8 @@ class ClockStats:
     free_run_frames: int
     overruns: int
     is_free_running: bool
+    unanswerable: int = 0
+    """LOCKSTEP frames that never reached the peer (lost, dropped, no client): not waited for."""
 
 
 class Pacer:
@@ -86,12 +90,14 @@ class Pacer:
         self.timeouts = 0
         self.free_run_frames = 0
         self.overruns = 0
+        self.unanswerable = 0
         self.is_free_running = False
 
     def stats(self) -> ClockStats:
         """A snapshot of the counters."""
         return ClockStats(
-            self.frames, self.answered, self.timeouts, self.free_run_frames, self.overruns, self.is_free_running
+            self.frames, self.answered, self.timeouts, self.free_run_frames, self.overruns, self.is_free_running,
+            self.unanswerable,
         )
 
     def frame_sent(self) -> None:
@@ -137,14 +143,22 @@ class Pacer:
             self.is_free_running = True
         self._answer.clear()
 
-    async def after_frame(self, sim_s: float) -> None:
-        """Wait as the mode says before the frame after ``sim_s`` is computed."""
+    async def after_frame(self, sim_s: float, expects_answer: bool = True) -> None:
+        """Wait as the mode says before the frame after ``sim_s`` is computed.
+
+        In LOCKSTEP, ``expects_answer`` False (the frame never reached the peer)
+        advances at once, without counting a timeout or leaving lockstep.
+        """
         self.frames += 1
         mode = self.cfg.mode
         if mode == ClockMode.REALTIME:
             await self._pace(sim_s, self.cfg.speed_factor)
             return
         if mode == ClockMode.STEPPED:
+            await asyncio.sleep(0)
+            return
+        if not expects_answer and not self.is_free_running:
+            self.unanswerable += 1
             await asyncio.sleep(0)
             return
         if not self.is_free_running:

@@ -76,13 +76,24 @@ class MocapOutput:
             return None
         return self._server.data_address
 
-    def emit(self, frame: int, t_s: float, state: PhysicsState) -> None:
-        """Send frame ``frame`` at simulation time ``t_s`` (or withhold it under a fault)."""
+    @property
+    def is_enabled(self) -> bool:
+        """True when a NatNet server runs."""
+        return self._server is not None
+
+    def emit(self, frame: int, t_s: float, state: PhysicsState) -> bool:
+        """Send frame ``frame`` at simulation time ``t_s``; False if nothing went out.
+
+        Nothing goes out under the dropped fault, for a frame the emitter loses,
+        or before a client has connected (no data target).
+        """
         if self._server is None:
-            return
+            return False
         if self.is_dropped or self.schedule_dropped:
             self.frames_withheld += 1
-            return
+            return False
         self._server.frozen = self.is_frozen or self.schedule_frozen
         if self._server.send_frame(frame, t_s, state):
             self.frames_sent += 1
+            return True
+        return False

@@ -146,6 +146,7 @@ class MockVehicle:
         self._endpoint: MavlinkEndpoint | None = None
         self._task: asyncio.Task[None] | None = None
         self._was_armed = False
+        self._frame_was_sent = False
         self._cable_fault_applied = False
         self._stop = asyncio.Event()
         self._step_budget = 0
@@ -339,7 +340,7 @@ class MockVehicle:
         cmd = self._controller.update(self._state, demand, self.dt_s)
         self._state = self._physics.step(self.dt_s, cmd)
         self._frame += 1
-        self._mocap.emit(self._frame, self.sim_time_s, self._state)
+        self._frame_was_sent = self._mocap.emit(self._frame, self.sim_time_s, self._state)
         self.server.send_telemetry(self.sim_time_s)
         for listener in self._frame_listeners:
             listener(self._frame, self._state)
@@ -361,6 +362,8 @@ class MockVehicle:
                 self._step_budget -= 1
             self.simulate_frame()
             pacer.frame_sent()
-            await pacer.after_frame(self.sim_time_s)
+            # A mocap frame that never went out (lost, dropped, no client yet) has no answer to wait for.
+            expects_answer = self._frame_was_sent or not self._mocap.is_enabled
+            await pacer.after_frame(self.sim_time_s, expects_answer)
             if stepped and self._step_budget <= 0:
                 self._step_done.set()

@@ -186,3 +186,26 @@ async def test_rejected_setpoints_are_counted(vehicle: MockVehicle, client: Mavl
     await vehicle.step(2)
     assert vehicle.events.counters["setpoint.rejected"] == 3
     assert vehicle.autopilot.setpoints.count == 0
+
+
+@pytest.mark.parametrize("vehicle_params", [{"SYS_HAS_GPS": 0}])
+async def test_vision_loss_without_gps_lands(vehicle: MockVehicle, client: MavlinkClient) -> None:
+    async def fly(seconds: float, with_vision: bool) -> None:
+        for _ in range(round(seconds * 50)):  # 50 Hz setpoints and vision
+            t_ms = int(vehicle.sim_time_s * 1000)
+            if with_vision:
+                p = vehicle.ground_truth.drone_pos_ned_m
+                client.send(mavlink.MAVLink_vision_position_estimate_message(t_ms * 1000, *p, 0.0, 0.0, 0.0))
+            client.position_target(t_ms, (0.0, 0.0, -1.0))
+            await vehicle.step(5)
+
+    await fly(1.2, with_vision=True)
+    assert (await client.set_mode(6)).result == 0
+    assert (await client.arm()).result == 0
+    await fly(3.0, with_vision=True)
+    assert vehicle.mode == Mode.OFFBOARD and not vehicle.ground_truth.landed
+    t_lost = vehicle.sim_time_s
+    await fly(1.0, with_vision=False)
+    fs = vehicle.events.first(EventKind.FAILSAFE, "position")
+    assert fs is not None and fs.t_s - t_lost == pytest.approx(0.5, abs=0.05)
+    assert vehicle.mode == Mode.AUTO_LAND

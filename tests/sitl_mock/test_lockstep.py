@@ -16,7 +16,7 @@ from sitl_mock.events import EventKind
 from sitl_mock.mavlink_client import MavlinkClient
 from sitl_mock.mavlink_io import MavlinkConfig
 from sitl_mock.mocap_link import MocapLinkConfig
-from sitl_mock.peer import LockstepPeer
+from sitl_mock.peer import LockstepPeer, hold_answer
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
 
@@ -83,3 +83,26 @@ async def test_lockstep_repeats_exactly_and_free_runs_when_silent() -> None:
     np.testing.assert_array_equal(np.array(trace_a), np.array(trace_b))
     trace_c, _ = await fly(seed=4)
     assert not np.array_equal(np.array(trace_a), np.array(trace_c))  # the gusts come from the seed
+
+
+async def test_frames_that_never_went_out_are_not_waited_for() -> None:
+    opts = dataclasses.replace(options(seed=0), clock=ClockConfig(
+        mode=ClockMode.LOCKSTEP, lockstep_timeout_s=5.0, lockstep_first_timeout_s=10.0))
+    async with MockVehicle.start(opts) as v:
+        client = await MavlinkClient.open(v.mavlink_address)
+        peer = await LockstepPeer.open(v.natnet_command_address, client, hold_answer((0.0, 0.0, 0.0), v.dt_s))
+        client.position_target(0, (0.0, 0.0, 0.0))
+        try:
+            assert await v.wait_until(lambda v: v.frame >= 100, 20.0)
+            v.faults.mocap_dropped()
+            f0 = v.frame
+            assert await v.wait_until(lambda v: v.frame >= f0 + 100, 20.0)  # no 5 s waits
+            v.faults.mocap_dropped(False)
+            f1 = v.frame
+            assert await v.wait_until(lambda v: v.frame >= f1 + 100, 20.0)
+        finally:
+            peer.close()
+            client.close()
+        stats = v.clock_stats
+        assert stats.timeouts == 0 and stats.unanswerable >= 100
+        assert stats.answered >= 190 and not stats.is_free_running

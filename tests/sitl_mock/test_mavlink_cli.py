@@ -37,7 +37,8 @@ def test_process_runs_and_reports(tmp_path: pytest.TempPathFactory) -> None:
     ready, summary = lines[0], lines[-1]
     assert ready["event"] == "ready" and ready["mavlink"][1] > 0 and ready["natnet_command"][1] > 0
     assert summary["event"] == "summary" and summary["sim_time_s"] >= 2.0
-    assert summary["clock"]["timeouts"] == 1 and summary["clock"]["free_run_frames"] > 0  # nobody answered
+    # no NatNet client: frames reach nobody, so the lockstep clock has nothing to wait for
+    assert summary["clock"]["timeouts"] == 0 and summary["clock"]["unanswerable"] == summary["frames"]
     assert json.loads(out_json.read_text())["frames"] == summary["frames"]  # type: ignore[attr-defined]
 
 
