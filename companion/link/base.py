@@ -12,14 +12,18 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from companion.latest import Latest
+
+if TYPE_CHECKING:
+    from companion.link.preflight import FailsafePolicy, PreflightReport
 
 Vec = NDArray[np.float64]
 
@@ -271,6 +275,16 @@ class Link(Protocol):
 
     async def wait_vehicle(self, timeout_s: float) -> VehicleStatus:
         """The first vehicle status with a heartbeat; :class:`TimeoutError` otherwise."""
+        ...
+
+    async def wait_status(
+        self, predicate: Callable[[VehicleStatus], bool], timeout_s: float
+    ) -> VehicleStatus:
+        """The first status satisfying ``predicate``; :class:`TimeoutError` otherwise."""
+        ...
+
+    async def check_preflight(self, policy: FailsafePolicy | None = None) -> PreflightReport:
+        """Read and judge the autopilot's failsafe parameters (:mod:`companion.link.preflight`)."""
         ...
 
     async def arm(self) -> None: ...

@@ -37,6 +37,7 @@ from companion.link.base import (
     Vec,
     VehicleStatus,
 )
+from companion.link.preflight import FailsafePolicy, PreflightReport, check_failsafes
 from companion.link.senders import _quaternion, _vector
 
 _MAX_IN_FLIGHT = 2
@@ -150,10 +151,19 @@ class MavsdkLink:
         return math.isfinite(last) and self._clock() - last <= self.config.heartbeat_timeout_s
 
     async def wait_vehicle(self, timeout_s: float) -> VehicleStatus:
+        return await self.wait_status(lambda s: s.heartbeats > 0, timeout_s)
+
+    async def wait_status(self, predicate: Callable[[VehicleStatus], bool], timeout_s: float) -> VehicleStatus:
+        """The first status satisfying ``predicate`` within ``timeout_s`` (TimeoutError)."""
         async with asyncio.timeout(timeout_s):
-            while self._vehicle.heartbeats == 0:
+            while not predicate(self._vehicle):
                 await self._status.wait_next(timeout_s)
         return self._vehicle
+
+    async def check_preflight(self, policy: FailsafePolicy | None = None) -> PreflightReport:
+        """The PX4 failsafe checks of :mod:`companion.link.preflight`, through MAVSDK's params."""
+        pol = policy or FailsafePolicy(companion_system_id=self.config.source_system)
+        return await check_failsafes(self._vehicle.autopilot, self.read_param, pol)
 
     def _publish(self, status: VehicleStatus) -> None:
         self._vehicle = status

@@ -147,6 +147,8 @@ async def test_mavsdk_backend_flies_sitl_mock() -> None:
         try:
             await link.wait_vehicle(5.0)
             assert await link.read_param("COM_OF_LOSS_T") > 0.0
+            report = await link.check_preflight()
+            assert [f.param for f in report.findings] == ["COM_OF_LOSS_T", "COM_OBL_RC_ACT"]
             await link.arm()
             await link.takeoff(1.0)
             await asyncio.wait_for(_until(lambda: link.vehicle.pos_ned_m[2] < -0.8), 10.0)
