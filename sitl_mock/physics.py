@@ -215,6 +215,8 @@ class SlungLoadPhysics:
         self._restitution = ld.cable_restitution
         self._reel_rate = ld.cable_reel_rate_m_s
         self._drone_held = False
+        self._dt_cached = -1.0
+        self._step_constants: tuple[int, float, float, float] = (1, 0.0, 1.0, 1.0)
         self._tension_min = _TENSION_TOL * self._m * self._g
         self._gust: list[float] = [0.0, 0.0, 0.0]
         self.reset(initial if initial is not None else initial_state(cfg))
@@ -284,16 +286,14 @@ class SlungLoadPhysics:
             raise ValueError(f"dt_s must be finite and in (0, 1] s, got {dt_s!r}")
         qw, qx, qy, qz = cmd.q_wxyz.tolist()
         q_cmd = q_limit_tilt((qw, qx, qy, qz), self._max_tilt_rad)
-        thrust_cmd = min(max(cmd.thrust_nd, 0.0), 1.0) * self._max_thrust_n
+        t_nd = cmd.thrust_nd
+        thrust_cmd = (0.0 if t_nd < 0.0 else (1.0 if t_nd > 1.0 else t_nd)) * self._max_thrust_n
         self._queue.append((self._t + self.cfg.drone.attitude_delay_s, q_cmd, thrust_cmd))
 
-        n_sub = max(1, math.ceil(dt_s / self.cfg.physics.max_substep_s - 1e-9))
-        h = dt_s / n_sub
-        tau_att = self.cfg.drone.attitude_time_constant_s
-        tau_thr = self.cfg.drone.thrust_time_constant_s
-        a_att = 1.0 - math.exp(-h / tau_att) if tau_att > 0.0 else 1.0
-        a_thr = 1.0 - math.exp(-h / tau_thr) if tau_thr > 0.0 else 1.0
-        wind = self._wind_step(dt_s)
+        if dt_s != self._dt_cached:
+            self._cache_step_constants(dt_s)
+        n_sub, h, a_att, a_thr = self._step_constants
+        wind = self._wind_step(dt_s) if self.cfg.wind.enabled else (0.0, 0.0, 0.0)
         q_start = self._q
         v_start = tuple(self._vd)
         for _ in range(n_sub):
@@ -332,6 +332,17 @@ class SlungLoadPhysics:
         )
         return self._state
 
+    def _cache_step_constants(self, dt_s: float) -> None:
+        """Sub-step count and length and the lag factors for steps of ``dt_s`` (usually constant)."""
+        n_sub = max(1, math.ceil(dt_s / self.cfg.physics.max_substep_s - 1e-9))
+        h = dt_s / n_sub
+        tau_att = self.cfg.drone.attitude_time_constant_s
+        tau_thr = self.cfg.drone.thrust_time_constant_s
+        a_att = 1.0 - math.exp(-h / tau_att) if tau_att > 0.0 else 1.0
+        a_thr = 1.0 - math.exp(-h / tau_thr) if tau_thr > 0.0 else 1.0
+        self._step_constants = (n_sub, h, a_att, a_thr)
+        self._dt_cached = dt_s
+
     def _wind_step(self, dt_s: float) -> Vec3:
         """Mean wind plus a first-order Gauss-Markov gust, advanced by ``dt_s``."""
         w = self.cfg.wind
@@ -350,40 +361,58 @@ class SlungLoadPhysics:
     def _substep(self, h: float, f: Vec3, wind: Vec3) -> None:
         pd, vd, pl, vl = self._pd, self._vd, self._pl, self._vl
         # cable length: reel in towards a shorter target
-        ldot = 0.0
-        if self._l_target < self._l:
-            ldot = -self._reel_rate
+        ldot = -self._reel_rate if self._l_target < self._l else 0.0
         # contact mode of the drone, decided for the whole sub-step
         fixed = self._drone_held
         if not fixed and pd[2] >= -_GROUND_TOL_M and vd[2] >= -_GROUND_TOL_M:
-            y0 = (*pd, 0.0, 0.0, 0.0, *pl, *vl)
-            taut0, k0 = self._taut_mode(y0, f, wind, False, ldot)
-            if k0 is None:
-                k0 = self._deriv(y0, None, 0.0, f, wind, taut0, False, ldot)
-            if k0[5] >= 0.0:
+            d = (pl[0] - pd[0], pl[1] - pd[1], pl[2] - pd[2])
+            _, a0 = self._taut_mode((0.0, 0.0, 0.0), vl, d, pl[2], f, wind, False, ldot)
+            if a0 is None:
+                a0 = self._acc(0.0, 0.0, 0.0, vl[0], vl[1], vl[2], d[0], d[1], d[2], pl[2], f, wind, False, False, 0.0)
+            if a0[2] >= 0.0:
                 fixed = True
         self._landed = fixed and not self._drone_held
         if fixed:
             vd[0] = vd[1] = vd[2] = 0.0
             if self._landed:
                 pd[2] = 0.0
-        y = (*pd, *vd, *pl, *vl)
-        taut, k1 = self._taut_mode(y, f, wind, fixed, ldot)
-        # RK4
-        if k1 is None:
-            k1 = self._deriv(y, None, 0.0, f, wind, taut, fixed, ldot)
-        tension_start = self._last_tension
+        vdx, vdy, vdz = vd
+        vlx, vly, vlz = vl
+        dx, dy, dz = pl[0] - pd[0], pl[1] - pd[1], pl[2] - pd[2]
+        plz = pl[2]
+        taut, a1 = self._taut_mode(vd, vl, (dx, dy, dz), plz, f, wind, fixed, ldot)
+        acc = self._acc
+        if a1 is None:
+            a1 = acc(vdx, vdy, vdz, vlx, vly, vlz, dx, dy, dz, plz, f, wind, taut, fixed, ldot)
+        tension_start = a1[6]
+        # RK4 on (p_d, v_d, p_l, v_l); a position's rate at a stage is that stage's velocity
         hh = 0.5 * h
-        k2 = self._deriv(y, k1, hh, f, wind, taut, fixed, ldot)
-        k3 = self._deriv(y, k2, hh, f, wind, taut, fixed, ldot)
-        k4 = self._deriv(y, k3, h, f, wind, taut, fixed, ldot)
+        v2 = (vdx + hh * a1[0], vdy + hh * a1[1], vdz + hh * a1[2], vlx + hh * a1[3], vly + hh * a1[4], vlz + hh * a1[5])
+        a2 = acc(
+            v2[0], v2[1], v2[2], v2[3], v2[4], v2[5],
+            dx + hh * (vlx - vdx), dy + hh * (vly - vdy), dz + hh * (vlz - vdz), plz + hh * vlz,
+            f, wind, taut, fixed, ldot,
+        )  # fmt: skip
+        v3 = (vdx + hh * a2[0], vdy + hh * a2[1], vdz + hh * a2[2], vlx + hh * a2[3], vly + hh * a2[4], vlz + hh * a2[5])
+        a3 = acc(
+            v3[0], v3[1], v3[2], v3[3], v3[4], v3[5],
+            dx + hh * (v2[3] - v2[0]), dy + hh * (v2[4] - v2[1]), dz + hh * (v2[5] - v2[2]), plz + hh * v2[5],
+            f, wind, taut, fixed, ldot,
+        )  # fmt: skip
+        v4 = (vdx + h * a3[0], vdy + h * a3[1], vdz + h * a3[2], vlx + h * a3[3], vly + h * a3[4], vlz + h * a3[5])
+        a4 = acc(
+            v4[0], v4[1], v4[2], v4[3], v4[4], v4[5],
+            dx + h * (v3[3] - v3[0]), dy + h * (v3[4] - v3[1]), dz + h * (v3[5] - v3[2]), plz + h * v3[5],
+            f, wind, taut, fixed, ldot,
+        )  # fmt: skip
         h6 = h / 6.0
-        yn = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)]
+        v1 = (vdx, vdy, vdz, vlx, vly, vlz)
+        for i in range(3):
+            pd[i] += h6 * (v1[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
+            vd[i] += h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
+            pl[i] += h6 * (v1[3 + i] + 2.0 * (v2[3 + i] + v3[3 + i]) + v4[3 + i])
+            vl[i] += h6 * (a1[3 + i] + 2.0 * (a2[3 + i] + a3[3 + i]) + a4[3 + i])
         self._tension_n = tension_start
-        pd[:] = yn[0:3]
-        vd[:] = yn[3:6]
-        pl[:] = yn[6:9]
-        vl[:] = yn[9:12]
         if ldot < 0.0:
             self._l = max(self._l_target, self._l + ldot * h)
         snapped = self._project_cable(taut, fixed, ldot)
@@ -391,91 +420,86 @@ class SlungLoadPhysics:
         self._ground_contact(h, fixed)
 
     def _taut_mode(
-        self, y: tuple[float, ...], f: Vec3, wind: Vec3, fixed: bool, ldot: float
+        self,
+        vd: Sequence[float],
+        vl: Sequence[float],
+        d: Vec3,
+        plz: float,
+        f: Vec3,
+        wind: Vec3,
+        fixed: bool,
+        ldot: float,
     ) -> tuple[bool, tuple[float, ...] | None]:
         """Cable taut at the start of a sub-step: at full length, not moving in, tension > 0.
 
-        Returns the mode and, when taut, the derivative at ``y`` (RK4's first stage).
+        Returns the mode and, when taut, the accelerations there (RK4's first stage).
         """
-        dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
+        dx, dy, dz = d
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         if r < self._l - _R_TOL_M or r <= 0.0:
             return False, None
-        vr = (dx * (y[9] - y[3]) + dy * (y[10] - y[4]) + dz * (y[11] - y[5])) / r
+        vr = (dx * (vl[0] - vd[0]) + dy * (vl[1] - vd[1]) + dz * (vl[2] - vd[2])) / r
         if vr < ldot - _VR_TOL_M_S:
             return False, None
-        k = self._deriv(y, None, 0.0, f, wind, True, fixed, ldot)
-        if self._last_tension > self._tension_min:
-            return True, k
+        a = self._acc(vd[0], vd[1], vd[2], vl[0], vl[1], vl[2], dx, dy, dz, plz, f, wind, True, fixed, ldot)
+        if a[6] > self._tension_min:
+            return True, a
         return False, None
 
-    def _deriv(
+    def _acc(
         self,
-        y: Sequence[float],
-        k: Sequence[float] | None,
-        c: float,
+        vdx: float, vdy: float, vdz: float,
+        vlx: float, vly: float, vlz: float,
+        dx: float, dy: float, dz: float,
+        plz: float,
         f: Vec3,
         wind: Vec3,
         taut: bool,
         fixed: bool,
         ldot: float,
-    ) -> tuple[float, ...]:
-        """d/dt of ``(p_d, v_d, p_l, v_l)`` at the RK4 stage ``y + c k`` (``k`` None: at ``y``).
+    ) -> tuple[float, float, float, float, float, float, float]:
+        """Accelerations of drone and load, and the cable tension, at one RK4 stage.
 
-        Stores the tension in ``_last_tension``. Only the velocities, the cable
-        vector and the load's height enter, so only those are formed.
-        """
-        M, m, g = self._M, self._m, self._g
-        if k is None:
-            vdx, vdy, vdz = y[3], y[4], y[5]
-            vlx, vly, vlz = y[9], y[10], y[11]
-            dx, dy, dz = y[6] - y[0], y[7] - y[1], y[8] - y[2]
-            plz = y[8]
-        else:
-            vdx, vdy, vdz = y[3] + c * k[3], y[4] + c * k[4], y[5] + c * k[5]
-            vlx, vly, vlz = y[9] + c * k[9], y[10] + c * k[10], y[11] + c * k[11]
-            dx = y[6] - y[0] + c * (k[6] - k[0])
-            dy = y[7] - y[1] + c * (k[7] - k[1])
-            dz = y[8] - y[2] + c * (k[8] - k[2])
-            plz = y[8] + c * k[8]
+        Only the velocities, the cable vector ``d = p_l - p_d`` and the load's
+        height enter the forces, so a stage is described by those alone.
+        """  # fmt: skip
+        M, m = self._M, self._m
         # drone forces: thrust, gravity, drag on the air-relative velocity
         rx, ry, rz = vdx - wind[0], vdy - wind[1], vdz - wind[2]
         cd = self._kl_d + self._kq_d * math.sqrt(rx * rx + ry * ry + rz * rz)
-        fdx, fdy, fdz = f[0] - cd * rx, f[1] - cd * ry, f[2] + M * g - cd * rz
+        fdx, fdy, fdz = f[0] - cd * rx, f[1] - cd * ry, f[2] + M * self._g - cd * rz
         # load forces: gravity, drag
         rx, ry, rz = vlx - wind[0], vly - wind[1], vlz - wind[2]
         cd = self._kq_l * math.sqrt(rx * rx + ry * ry + rz * rz)
-        flx, fly, flz = -cd * rx, -cd * ry, m * g - cd * rz
-        tension = 0.0
-        nx = ny = nz = 0.0
+        flx, fly, flz = -cd * rx, -cd * ry, m * self._g - cd * rz
+        tension = nx = ny = nz = 0.0
         if taut:
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             nx, ny, nz = dx / r, dy / r, dz / r
             wx, wy, wz = vlx - vdx, vly - vdy, vlz - vdz
             v2 = (wx * wx + wy * wy + wz * wz - ldot * ldot) / r
             if fixed:
-                tension = m * ((nx * flx + ny * fly + nz * flz) / m + v2)
+                tension = nx * flx + ny * fly + nz * flz + m * v2
             else:
-                mu_r = M * m / (M + m)
-                tension = mu_r * (
+                tension = (M * m / (M + m)) * (
                     nx * (flx / m - fdx / M) + ny * (fly / m - fdy / M) + nz * (flz / m - fdz / M) + v2
                 )
             if tension < 0.0:
                 tension = 0.0
-        self._last_tension = tension
-        if fixed:
-            adx = ady = adz = 0.0
-            vdx = vdy = vdz = 0.0
-        else:
-            adx = (fdx + tension * nx) / M
-            ady = (fdy + tension * ny) / M
-            adz = (fdz + tension * nz) / M
-        alx = (flx - tension * nx) / m
-        aly = (fly - tension * ny) / m
         alz = (flz - tension * nz) / m
         if plz >= -_GROUND_TOL_M and alz > 0.0:  # the ground holds the load up
             alz = 0.0
-        return (vdx, vdy, vdz, adx, ady, adz, vlx, vly, vlz, alx, aly, alz)
+        if fixed:
+            return (0.0, 0.0, 0.0, (flx - tension * nx) / m, (fly - tension * ny) / m, alz, tension)
+        return (
+            (fdx + tension * nx) / M,
+            (fdy + tension * ny) / M,
+            (fdz + tension * nz) / M,
+            (flx - tension * nx) / m,
+            (fly - tension * ny) / m,
+            alz,
+            tension,
+        )
 
     def _project_cable(self, taut: bool, fixed: bool, ldot: float) -> bool:
         """Enforce ``|p_l - p_d| <= l``: back onto the constraint (taut) or snap taut (slack).
