@@ -17,6 +17,7 @@ as numpy columns and stops quietly at a torn or corrupt tail.
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import os
@@ -38,6 +39,14 @@ BLOCK_MAGIC = b"BLK1"
 _U32 = struct.Struct("<I")
 _BLOCK = struct.Struct("<4sIII")
 _NAN = math.nan
+
+
+def _is_number(value: object) -> bool:
+    try:
+        float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,7 +107,11 @@ class FrameLogWriter:
         extra = row.keys() - self._column_set
         if extra:
             raise ValueError(f"frame log row has columns outside the schema: {sorted(extra)}")
-        values = tuple(float(row.get(c, _NAN)) for c in self.columns)
+        try:
+            values = tuple(float(row.get(c, _NAN)) for c in self.columns)
+        except (TypeError, ValueError):
+            bad = next(c for c in self.columns if not _is_number(row.get(c, _NAN)))
+            raise ValueError(f"frame log column {bad!r}: {row[bad]!r} is not a number") from None
         try:
             self._queue.put_nowait(values)
         except queue.Full:
@@ -160,6 +173,10 @@ class FrameLogWriter:
             self._write_block(self._drain())
             os.close(self._fd)
             self._fd = None
+
+    async def aclose(self, timeout_s: float = 2.0) -> None:
+        """:meth:`close` off the event loop (the join and the last write run in a thread)."""
+        await asyncio.to_thread(self.close, timeout_s)
 
     def __enter__(self) -> FrameLogWriter:
         return self.start()

@@ -11,6 +11,7 @@ so a SIGKILL loses at most that much. A full buffer drops frames and counts them
 
 from __future__ import annotations
 
+import asyncio
 import os
 import struct
 import threading
@@ -103,6 +104,10 @@ class TlogWriter:
             fd, self._fd = self._fd, None
         if fd is not None:
             os.close(fd)
+
+    async def aclose(self, timeout_s: float = 2.0) -> None:
+        """:meth:`close` off the event loop."""
+        await asyncio.to_thread(self.close, timeout_s)
 
     def __enter__(self) -> TlogWriter:
         return self.start()

@@ -63,7 +63,7 @@ async def test_tlog_records_link_traffic_both_ways(tmp_path: Path) -> None:
     finally:
         await link.close()
         transport.close()
-        tlog.close()
+        await tlog.aclose()
     messages = read_tlog(path)
     types = [t for _, t in messages]
     assert types.count("HEARTBEAT") >= 4  # 3 in, at least 1 out
@@ -101,6 +101,8 @@ def test_framelog_round_trip_and_schema(tmp_path: Path) -> None:
         assert log.write({"time_s": 4.0})  # missing columns are NaN
         with pytest.raises(ValueError, match="outside the schema"):
             log.write({"time_s": 1.0, "bogus": 2.0})
+        with pytest.raises(ValueError, match=r"column 'u_nd'.*not a number"):
+            log.write({"time_s": 1.0, "u_nd": "fast"})  # type: ignore[dict-item]
     assert log.stats.rows == 1001 and log.stats.dropped == 0
     back = read_framelog(path)
     assert back.meta == {"policy": "nominal"} and back.names == tuple(columns) and back.torn_bytes == 0
