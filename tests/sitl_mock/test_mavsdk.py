@@ -103,3 +103,51 @@ async def test_mavsdk_arms_takes_off_flies_offboard_and_lands() -> None:
         assert modes == ["AUTO_TAKEOFF", "AUTO_LOITER", "OFFBOARD", "AUTO_LAND"]
         np.testing.assert_allclose(v.ground_truth.drone_pos_ned_m[:2], [1.0, 0.5], atol=0.2)
         assert v.events.first(EventKind.FAILSAFE) is None
+
+
+async def test_mavsdk_parameters_and_vision() -> None:
+    """MAVSDK's param plugin (PX4 bytewise INT32) and mocap plugin against the mock's EKF2 input."""
+    from mavsdk.asyncio.plugins.mocap import (
+        AngleBody,
+        Covariance,
+        MocapAsync,
+        PositionBody,
+        VisionPositionEstimate,
+    )
+    from mavsdk.asyncio.plugins.param import ParamAsync
+
+    mavsdk_port = free_udp_port()
+    options = VehicleOptions(
+        mavlink=MavlinkConfig(bind_port=0, target_port=mavsdk_port),
+        mocap=MocapLinkConfig(enabled=False),
+        clock=ClockConfig(mode=ClockMode.REALTIME, speed_factor=1.0),
+        params={"SYS_HAS_GPS": 0},
+    )
+    async with MockVehicle.start(options) as v, Mavsdk(
+        Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+    ) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{mavsdk_port}")
+        system = await m.first_autopilot(timeout_s=10)
+        assert system is not None
+        param, mocap, action = ParamAsync(system), MocapAsync(system), ActionAsync(system)
+        assert await param.get_param_int("COM_OBL_RC_ACT") == 0
+        await param.set_param_int("COM_OBL_RC_ACT", 4)
+        assert v.params["COM_OBL_RC_ACT"] == 4
+        assert await param.get_param_float("COM_OF_LOSS_T") == pytest.approx(1.0)
+        nan_cov = Covariance([float("nan")])
+
+        async def vision_stream() -> None:  # about 40 Hz, as a companion forwards mocap
+            while True:
+                await mocap.set_vision_position_estimate(VisionPositionEstimate(
+                    int(v.sim_time_s * 1e6), PositionBody(0.0, 0.0, 0.0), AngleBody(0.0, 0.0, 0.0), nan_cov, 0,
+                ))
+                await asyncio.sleep(0.025)
+
+        streamer = asyncio.create_task(vision_stream())
+        try:
+            assert await v.wait_until(lambda v: v.autopilot.vision_ok(v.sim_time_s), 10.0)
+            await action.arm()
+            assert v.is_armed
+        finally:
+            streamer.cancel()
+        assert v.events.counters["vision.accepted"] >= 20
