@@ -231,7 +231,8 @@ def save_artifact(artifact_dir: Path, manifest: PolicyManifest,
     manifest_from_dict(manifest.to_dict())
     out = Path(artifact_dir)
     out.mkdir(parents=True, exist_ok=True)
-    np.savez(out / WEIGHTS_FILE, **{k: np.asarray(v, dtype=np.float32) for k, v in layers.items()})
+    arrays: dict[str, Any] = {k: np.asarray(v, dtype=np.float32) for k, v in layers.items()}
+    np.savez(out / WEIGHTS_FILE, **arrays)
     (out / MANIFEST_FILE).write_text(yaml.safe_dump(manifest.to_dict(), sort_keys=False))
     load_layers(out, manifest)
     return out

@@ -107,7 +107,8 @@ class Actor(torch.nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         h = torch.relu(self.l2(torch.relu(self.l1(obs))))
-        return torch.tanh(self.l3(h)) * self.action_limit
+        out: torch.Tensor = torch.tanh(self.l3(h)) * self.action_limit
+        return out
 
     def layers_numpy(self) -> dict[str, NDArray[np.float32]]:
         """Weights as float32 arrays ``w0, b0, w1, b1, w2, b2`` (``w`` of shape (in, out))."""
@@ -130,7 +131,8 @@ class Critic(torch.nn.Module):
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         h = self.o2(torch.relu(self.o1(obs))) + self.a1(act)
-        return self.out(torch.relu(h))
+        q: torch.Tensor = self.out(torch.relu(h))
+        return q
 
 
 class ReplayBuffer:
@@ -194,14 +196,16 @@ class DDPGAgent:
             p.requires_grad_(False)
         self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
-        self._online = [*self.actor.parameters(), *self.critic.parameters()]
-        self._target = [*self.actor_t.parameters(), *self.critic_t.parameters()]
+        self._online: list[torch.Tensor] = [*self.actor.parameters(), *self.critic.parameters()]
+        self._target: list[torch.Tensor] = [*self.actor_t.parameters(),
+                                            *self.critic_t.parameters()]
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.float64]:
         """Deterministic action for actor observations (n, actor_obs_dim)."""
         with torch.no_grad():
             o = torch.from_numpy(np.ascontiguousarray(obs[:, : self.k], dtype=np.float32))
-            return self.actor(o).numpy().astype(np.float64)
+            a: NDArray[np.float64] = self.actor(o).numpy().astype(np.float64)
+            return a
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> tuple[float, float]:
         """One critic and one actor step, then the soft target update; returns the losses."""
@@ -211,7 +215,7 @@ class DDPGAgent:
             y = rew * self.cfg.reward_scale + self.cfg.gamma * not_done * q_next
         loss_c = torch.nn.functional.mse_loss(self.critic(obs, act), y)
         self.opt_c.zero_grad(set_to_none=True)
-        loss_c.backward()
+        loss_c.backward()  # type: ignore[no-untyped-call]
         self.opt_c.step()
         loss_a = -self.critic(obs, self.actor(obs[:, : self.k])).mean()
         self.opt_a.zero_grad(set_to_none=True)

@@ -114,7 +114,7 @@ def pendulum_rollout(spec: PolicySpec, masses_kg: Sequence[float], length_m: flo
         peak = np.maximum(peak, np.abs(u))
         x = rk4_step(pendulum_rhs, x, u, dt_s, params, 2)
         thetas[k + 1] = wrap_angle(x[:, 0])
-    tau = np.arange(steps + 1) * dt_s * zeta
+    tau = np.asarray(np.arange(steps + 1) * dt_s * zeta, dtype=np.float64)
     cost = itae(tau, thetas)
     tail = thetas[math.floor(0.75 * steps):]
     ok = np.all(np.abs(tail) < SUCCESS_ANGLE_RAD, axis=0)

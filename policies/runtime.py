@@ -73,7 +73,8 @@ class Policy:
         np.maximum(h1, 0.0, out=h1)
         if self._w2_col is not None:  # one action: a dot product and a scalar tanh
             pre = float(h1.dot(self._w2_col)) + self._b2_scalar
-            return np.array([math.tanh(pre) * self._limit_f])
+            out: NDArray[np.float64] = np.array([math.tanh(pre) * self._limit_f])
+            return out
         y = self._y
         np.dot(h1, self._w2, out=y)
         np.add(y, self._b2, out=y)
@@ -87,7 +88,9 @@ class Policy:
             raise ValueError(f"observations must have shape (n, {self.n_obs}), got {x.shape}")
         h = np.maximum(x @ self._w0 + self._b0, 0.0)
         h = np.maximum(h @ self._w1 + self._b1, 0.0)
-        return (np.tanh(h @ self._w2 + self._b2) * self._limit).astype(np.float64)
+        out: NDArray[np.float64] = (np.tanh(h @ self._w2 + self._b2)
+                                    * self._limit).astype(np.float64)
+        return out
 
 
 def load_policy(name_or_path: str | Path) -> Policy:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from policies import ddpg
+from policies.ddpg import ActorFn
 from policies.envs.pendulum import PendulumBatchEnv, PendulumEnvConfig
 from policies.envs.slung_load import (
     DT_TAU,
@@ -24,6 +25,7 @@ from policies.envs.slung_load import (
     SlungLoadEnvConfig,
 )
 from policies.evaluation import (
+    EvalResult,
     PolicySpec,
     pendulum_grid,
     pendulum_success_eval,
@@ -45,7 +47,7 @@ class TrainSetup:
 
     env: PendulumBatchEnv | SlungLoadBatchEnv
     ddpg: ddpg.DDPGConfig
-    evaluate: ddpg.EvalFn
+    evaluate: Callable[[ActorFn], EvalResult]
     system: str
     action_form: str
     homogeneous: bool
@@ -86,7 +88,7 @@ def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
         cases = [(1.0, G_M_S2, 30.0), (1.0, G_M_S2, 50.0)]
         starts = (3.0, -3.0)
 
-    def evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
+    def evaluate(act: ddpg.ActorFn) -> EvalResult:
         return pendulum_success_eval(spec(act), cases, starts)
 
     def final(pol: Policy) -> dict[str, Any]:
@@ -129,7 +131,7 @@ def _slung(args: argparse.Namespace, variant: str, form: ActionForm) -> TrainSet
     lengths = [0.3, 0.65, 1.0] if variant == "dr" else [0.5]
     lags = (0.0, 0.05) if lag_max > 0.0 else (0.0,)
 
-    def evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
+    def evaluate(act: ddpg.ActorFn) -> EvalResult:
         return slung_load_success_eval(spec(act), lengths, lags)
 
     def final(pol: Policy) -> dict[str, Any]:

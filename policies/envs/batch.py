@@ -32,6 +32,8 @@ class BatchEnv(Protocol):
     act_dim: int
     action_limit: float
     horizon: int
+    t: int
+    """Steps taken in the current episode."""
     observation_names: tuple[str, ...]
 
     def reset(self, rng: np.random.Generator) -> F32:

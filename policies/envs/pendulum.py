@@ -17,6 +17,7 @@ applied over the step that led to the new state.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,7 +65,7 @@ def pendulum_observation(x: F64, names: tuple[str, ...], zeta: float | F64 = 1.0
     Names: ``theta`` (wrapped), ``cos_theta``, ``sin_theta``, ``theta_rate_nd``
     (``theta_dot / zeta``, Theorem 1's z2) and ``theta_rate_rad_s``.
     """
-    cols = {"theta": lambda: wrap_angle(x[:, 0]), "cos_theta": lambda: np.cos(x[:, 0]),
+    cols: dict[str, Callable[[], F64]] = {"theta": lambda: wrap_angle(x[:, 0]), "cos_theta": lambda: np.cos(x[:, 0]),
             "sin_theta": lambda: np.sin(x[:, 0]), "theta_rate_nd": lambda: x[:, 1] / zeta,
             "theta_rate_rad_s": lambda: x[:, 1]}
     try:
