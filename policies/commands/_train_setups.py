@@ -115,12 +115,12 @@ def _slung(args: argparse.Namespace, variant: str, form: ActionForm) -> TrainSet
     env_cfg = SlungLoadEnvConfig(n_envs=args.n_envs, variant=variant, action_form=form,
                                  lag_tau_range=(0.0, lag_max))
     env = SlungLoadBatchEnv(env_cfg)
-    # the paper's noise (variance 0.6 N m^2 against a 30 N m limit: a standard deviation of
-    # 2.6 % of the range) is for the torque; here it is set relative to the action limit
-    # (0.5 g, or 0.5/mu for the force), 10 % decaying to 3 %
+    # the paper's noise variance 0.6 (a standard deviation of 0.77, more than the 0.5 g limit
+    # of the acceleration: near bang-bang exploration, which this task learns from; a noise of
+    # 10 % of the limit left the policy standing still), decaying linearly to 5 % of the limit
     lim = env.action_limit
     cfg = replace(_cfg(args, 200_000, 2 * env_cfg.horizon * args.n_envs),
-                  noise_variance=(0.1 * lim) ** 2, noise_variance_final=(0.03 * lim) ** 2)
+                  noise_variance_final=min(0.6, (0.05 * lim) ** 2))
     hom = variant == "homogeneous"
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
