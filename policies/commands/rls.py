@@ -229,8 +229,10 @@ def _run_cable(args: argparse.Namespace, console: Console) -> int:
     from policies.cable_sim import CableSwingConfig, run_cable_experiment
 
     try:
+        period_s = 2.0 * math.pi * math.sqrt(args.length / 9.81) if args.length > 0 else 0.0
         cfg = CableSwingConfig(
-            length_m=args.length, mocap_noise_m=args.noise, marker_offset_m=args.marker_offset
+            length_m=args.length, mocap_noise_m=args.noise, marker_offset_m=args.marker_offset,
+            duration_s=max(6.0, 2.5 * period_s),
         )
     except ValueError as exc:
         console.print(f"[red]bad option:[/red] {exc}")
@@ -240,13 +242,13 @@ def _run_cable(args: argparse.Namespace, console: Console) -> int:
         title=(f"cable length, true {cfg.length_m:g} m, mocap noise {cfg.mocap_noise_m * 1e3:g} mm, "
                f"swing period {res.swing_period_s:.2f} s")
     )
-    for col in ("estimator", "measures", "at (s)", "estimate (m)", "error", "sigma (m)",
+    for col in ("estimator", "measures", "at (s)", "estimate (m)", "error", "sigma (mm)",
                 "confidence", "valid", "target", "met"):
         table.add_column(col, justify="right")
     for row in res.rows:
         table.add_row(
             row.estimator, row.reference, f"{row.t_s:.2f}", f"{row.length_m:.4f}",
-            row.error_text, f"{row.sigma_m:.4f}", f"{row.confidence:.2f}",
+            row.error_text, f"{row.sigma_m * 1e3:.2f}", f"{row.confidence:.2f}",
             "yes" if row.is_valid else "no", row.target_text, "yes" if row.is_met else "no",
         )
     console.print(table)
