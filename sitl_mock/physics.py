@@ -215,6 +215,8 @@ class SlungLoadPhysics:
         self._restitution = ld.cable_restitution
         self._reel_rate = ld.cable_reel_rate_m_s
         self._drone_held = False
+        self._delay_s = d.attitude_delay_s
+        self._wind_on = cfg.wind.enabled
         self._dt_cached = -1.0
         self._step_constants: tuple[int, float, float, float] = (1, 0.0, 1.0, 1.0)
         self._tension_min = _TENSION_TOL * self._m * self._g
@@ -288,12 +290,12 @@ class SlungLoadPhysics:
         q_cmd = q_limit_tilt((qw, qx, qy, qz), self._max_tilt_rad)
         t_nd = cmd.thrust_nd
         thrust_cmd = (0.0 if t_nd < 0.0 else (1.0 if t_nd > 1.0 else t_nd)) * self._max_thrust_n
-        self._queue.append((self._t + self.cfg.drone.attitude_delay_s, q_cmd, thrust_cmd))
+        self._queue.append((self._t + self._delay_s, q_cmd, thrust_cmd))
 
         if dt_s != self._dt_cached:
             self._cache_step_constants(dt_s)
         n_sub, h, a_att, a_thr = self._step_constants
-        wind = self._wind_step(dt_s) if self.cfg.wind.enabled else (0.0, 0.0, 0.0)
+        wind = self._wind_step(dt_s) if self._wind_on else (0.0, 0.0, 0.0)
         q_start = self._q
         v_start = tuple(self._vd)
         for _ in range(n_sub):
