@@ -30,7 +30,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sitl_mock import guidance
+from sitl_mock import geofence, guidance
 from sitl_mock.control import Setpoint
 from sitl_mock.events import EventKind, EventLog
 from sitl_mock.modes import (
@@ -40,8 +40,10 @@ from sitl_mock.modes import (
     Mode,
     OffboardLossAction,
     geofence_event,
+    landed_state,
     next_mode,
     offboard_loss_event,
+    system_status,
 )
 from sitl_mock.params import ParamStore
 from sitl_mock.physics import AttitudeCommand
@@ -61,22 +63,10 @@ OFFBOARD_MIN_RATE_HZ = 2.0
 """PX4: OFFBOARD needs a setpoint stream faster than this, running before the switch."""
 VISION_MIN_RATE_HZ = 20.0
 """External vision counts as a position source (no GNSS) when faster than this ..."""
-GEOFENCE_HOLD_MARGIN_M = 0.3
-"""A geofence Hold stops this far inside the box (so it does not sit on the boundary)."""
 VISION_MAX_AGE_S = 0.2
 """... and its newest sample is younger than this."""
 VISION_LOSS_S = 0.5
 """Without GNSS, no vision sample for this long in flight is a position loss (failsafe: land)."""
-
-LANDED_ON_GROUND = 1
-LANDED_IN_AIR = 2
-LANDED_TAKEOFF = 3
-LANDED_LANDING = 4
-
-MAV_STATE_STANDBY = 3
-MAV_STATE_ACTIVE = 4
-MAV_STATE_CRITICAL = 5
-MAV_STATE_EMERGENCY = 6
 
 _ARMABLE = {Mode.ALTCTL, Mode.POSCTL, Mode.AUTO_LOITER, Mode.AUTO_TAKEOFF, Mode.OFFBOARD}
 _LIFTING = {Mode.AUTO_TAKEOFF, Mode.OFFBOARD}
@@ -328,46 +318,30 @@ class Autopilot:
     def _check_geofence(self, now_s: float, state: VehicleState) -> None:
         if not self.is_armed or state.landed:
             return
-        p = self.params
-        n, e, d = (float(v) for v in state.drone_pos_ned_m)
-        rel_n, rel_e = n - self.home_ned_m[0], e - self.home_ned_m[1]
-        alt = float(self.home_ned_m[2]) - d
-        ceiling = p["GF_MAX_VER_DIST"]
-        outside = not (p["GF_BOX_N_MIN"] <= rel_n <= p["GF_BOX_N_MAX"] and p["GF_BOX_E_MIN"] <= rel_e <= p["GF_BOX_E_MAX"])
-        outside = outside or (ceiling > 0.0 and alt > ceiling)
-        if not outside:
+        box = geofence.FenceBox.from_params(self.params)
+        pos = np.asarray(state.drone_pos_ned_m)
+        if not geofence.is_outside(box, pos, self.home_ned_m):
             self._is_fence_breached = False
             return
         if self._is_fence_breached:
             return
         self._is_fence_breached = True
-        action = GeofenceAction(p.get_int("GF_ACTION"))
+        action = GeofenceAction(self.params.get_int("GF_ACTION"))
         if action == GeofenceAction.NONE:
             return
-        text = f"Geofence breached at N {rel_n:.1f} E {rel_e:.1f} alt {alt:.1f}"
+        rel = pos - self.home_ned_m
+        text = f"Geofence breached at N {rel[0]:.1f} E {rel[1]:.1f} alt {-rel[2]:.1f}"
         self.log.add(now_s, EventKind.GEOFENCE, action.name.lower(), text)
         self._say(SEVERITY_CRITICAL, text)
         event = geofence_event(action)
         if event is not None:
             self.failsafe = Failsafe("geofence", now_s, True)
             self._apply(event, now_s, state, f"geofence: {action.name}")
-            if self.mode == Mode.AUTO_LOITER:
-                self._anchor = replace(self._anchor, pos_ned_m=self._inside_fence(self._anchor.pos_ned_m))
+            if self.mode == Mode.AUTO_LOITER:  # hold inside the fence, not on its boundary
+                inside = geofence.clamp_inside(box, self._anchor.pos_ned_m, self.home_ned_m)
+                self._anchor = replace(self._anchor, pos_ned_m=inside)
         elif action == GeofenceAction.TERMINATE:
             self.terminate(now_s, "geofence")
-
-    def _inside_fence(self, pos_ned_m: np.ndarray) -> np.ndarray:
-        """``pos_ned_m`` moved inside the box by GEOFENCE_HOLD_MARGIN_M (where a breach hold stops)."""
-        p, m = self.params, GEOFENCE_HOLD_MARGIN_M
-        home = self.home_ned_m
-        out = np.array(pos_ned_m, dtype=np.float64)
-        for axis, lo, hi in ((0, p["GF_BOX_N_MIN"], p["GF_BOX_N_MAX"]), (1, p["GF_BOX_E_MIN"], p["GF_BOX_E_MAX"])):
-            lo_m, hi_m = (lo + m, hi - m) if hi - lo > 2 * m else ((lo + hi) / 2, (lo + hi) / 2)
-            out[axis] = home[axis] + float(np.clip(out[axis] - home[axis], lo_m, hi_m))
-        ceiling = p["GF_MAX_VER_DIST"]
-        if ceiling > 0.0:
-            out[2] = max(out[2], float(home[2]) - max(ceiling - m, 0.5 * ceiling))
-        return out
 
     def _check_progress(self, now_s: float, state: VehicleState) -> None:
         pos = np.asarray(state.drone_pos_ned_m)
@@ -397,23 +371,11 @@ class Autopilot:
 
     def landed_state(self, state: VehicleState) -> int:
         """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
-        if state.landed:
-            if self.is_armed and self.mode == Mode.AUTO_TAKEOFF:
-                return LANDED_TAKEOFF
-            return LANDED_ON_GROUND
-        if self.mode == Mode.AUTO_LAND:
-            return LANDED_LANDING
-        if self.mode == Mode.AUTO_TAKEOFF:
-            return LANDED_TAKEOFF
-        return LANDED_IN_AIR
+        return landed_state(self.mode, self.is_armed, state.landed)
 
     def system_status(self) -> int:
         """MAV_STATE for HEARTBEAT: STANDBY, ACTIVE, CRITICAL (failsafe), EMERGENCY (terminated)."""
-        if self.is_terminated:
-            return MAV_STATE_EMERGENCY
-        if self.failsafe is not None and self.is_armed:
-            return MAV_STATE_CRITICAL
-        return MAV_STATE_ACTIVE if self.is_armed else MAV_STATE_STANDBY
+        return system_status(self.is_armed, self.failsafe is not None, self.is_terminated)
 
     def _idle(self, state: VehicleState) -> AttitudeCommand:
         """Motors at idle, level at the current heading (cached while the heading holds)."""

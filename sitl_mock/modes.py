@@ -198,3 +198,32 @@ def geofence_event(action: GeofenceAction) -> Event | None:
         GeofenceAction.RETURN: Event.GEOFENCE_RTL,
         GeofenceAction.LAND: Event.GEOFENCE_LAND,
     }.get(action)
+
+
+LANDED_ON_GROUND = 1
+LANDED_IN_AIR = 2
+LANDED_TAKEOFF = 3
+LANDED_LANDING = 4
+
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_CRITICAL = 5
+MAV_STATE_EMERGENCY = 6
+
+
+def landed_state(mode: Mode, is_armed: bool, is_landed: bool) -> int:
+    """MAV_LANDED_STATE (EXTENDED_SYS_STATE) from the mode and the land detector."""
+    if is_landed:
+        return LANDED_TAKEOFF if is_armed and mode == Mode.AUTO_TAKEOFF else LANDED_ON_GROUND
+    if mode == Mode.AUTO_LAND:
+        return LANDED_LANDING
+    return LANDED_TAKEOFF if mode == Mode.AUTO_TAKEOFF else LANDED_IN_AIR
+
+
+def system_status(is_armed: bool, has_failsafe: bool, is_terminated: bool) -> int:
+    """HEARTBEAT.system_status: STANDBY, ACTIVE, CRITICAL (a failsafe in flight), EMERGENCY (terminated)."""
+    if is_terminated:
+        return MAV_STATE_EMERGENCY
+    if has_failsafe and is_armed:
+        return MAV_STATE_CRITICAL
+    return MAV_STATE_ACTIVE if is_armed else MAV_STATE_STANDBY

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from sitl_mock.geofence import FenceBox, clamp_inside, is_outside
 from sitl_mock.modes import (
     TRANSITIONS,
     Event,
@@ -20,10 +21,12 @@ from sitl_mock.modes import (
     Mode,
     OffboardLossAction,
     geofence_event,
+    landed_state,
     mode_from_custom,
     mode_from_custom_mode,
     next_mode,
     offboard_loss_event,
+    system_status,
 )
 from sitl_mock.params import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, ParamStore
 from sitl_mock.setpoints import (
@@ -261,3 +264,36 @@ def test_scheduler_intervals() -> None:
     assert s.set_interval(30, -1) and s.interval_us(30) == -1
     assert s.set_interval(30, 20_000) and s.interval_us(30) == 20_000
     assert not s.set_interval(9999, 1000)
+
+
+@pytest.mark.parametrize(
+    ("mode", "armed", "landed", "expected"),
+    [
+        (Mode.AUTO_LOITER, False, True, 1),  # ON_GROUND
+        (Mode.AUTO_TAKEOFF, True, True, 3),  # TAKEOFF (spinning up)
+        (Mode.AUTO_TAKEOFF, True, False, 3),
+        (Mode.OFFBOARD, True, False, 2),  # IN_AIR
+        (Mode.AUTO_LAND, True, False, 4),  # LANDING
+        (Mode.AUTO_LAND, True, True, 1),
+    ],
+)
+def test_landed_state(mode: Mode, armed: bool, landed: bool, expected: int) -> None:
+    assert landed_state(mode, armed, landed) == expected
+
+
+@pytest.mark.parametrize(
+    ("armed", "failsafe", "terminated", "expected"),
+    [(False, False, False, 3), (True, False, False, 4), (True, True, False, 5), (False, True, False, 3),
+     (False, False, True, 6)],
+)
+def test_system_status(armed: bool, failsafe: bool, terminated: bool, expected: int) -> None:
+    assert system_status(armed, failsafe, terminated) == expected
+
+
+def test_geofence_box() -> None:
+    box = FenceBox.from_params(ParamStore({"GF_BOX_N_MAX": 2.0, "GF_MAX_VER_DIST": 3.0}))
+    home = np.array([1.0, 0.0, 0.0])
+    assert not is_outside(box, np.array([2.9, 0.0, -1.0]), home)
+    assert is_outside(box, np.array([3.1, 0.0, -1.0]), home)  # 2.1 m north of home
+    assert is_outside(box, np.array([0.0, 0.0, -3.5]), home)  # above the ceiling
+    np.testing.assert_allclose(clamp_inside(box, np.array([3.5, 0.0, -4.0]), home), [2.7, 0.0, -2.7])
