@@ -66,6 +66,9 @@ class DDPGConfig:
     """Variance of the Gaussian exploration noise in the action's units (paper: 0.6)."""
     noise_variance_final: float = 0.6
     """Variance reached by linear decay at the end of training (= noise_variance: no decay)."""
+    noise_spread: float = 1.0
+    """Copy i of n explores with the standard deviation times ``noise_spread ** (i / (n - 1))``
+    (1: the same noise everywhere; > 1 diversifies otherwise near-identical copies)."""
     learning_starts: int = 12_800
     """Transitions of uniform random actions collected before the first update."""
     updates_per_env_step: float = 0.125
@@ -243,6 +246,7 @@ def train(env: BatchEnv, cfg: DDPGConfig, evaluate: EvalFn | None = None,
     buf = ReplayBuffer(min(cfg.buffer_size, cfg.total_env_steps), env.obs_dim, env.act_dim)
     con = console or Console(stderr=True)
     n, lim = env.n_envs, env.action_limit
+    spread = cfg.noise_spread ** (np.arange(n) / max(n - 1, 1))[:, None]
     batch_steps = math.ceil(cfg.total_env_steps / n)
     t0 = time.perf_counter()
     obs = env.reset(env_rng)
@@ -283,7 +287,8 @@ def train(env: BatchEnv, cfg: DDPGConfig, evaluate: EvalFn | None = None,
                 if env_steps < cfg.learning_starts:
                     action = rng.uniform(-lim, lim, (n, env.act_dim))
                 else:
-                    action = agent.act(obs) + rng.normal(0.0, std, (n, env.act_dim))
+                    noise = rng.normal(0.0, 1.0, (n, env.act_dim)) * (std * spread)
+                    action = agent.act(obs) + noise
                     action = np.clip(action, -lim, lim)
                 next_obs, reward = env.step(action)
                 ep_return += reward

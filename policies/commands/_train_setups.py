@@ -71,9 +71,14 @@ def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
 
 
 def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
-    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=args.n_envs, domain_randomization=dr,
-                                             trig_observation=not args.angle_obs))
-    cfg = replace(_cfg(args, 400_000, 400 * args.n_envs), actor_out_init=None)
+    # Updates are the cost and copies started alike stay alike: 16 copies at 0.125 updates per
+    # transition (800 updates per episode), started within 0.2 rad / 0.2 rad/s of hanging
+    # (the evaluation starts exactly hanging) and exploring with 1x..4x the paper's noise
+    n_envs = args.n_envs or 16
+    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
+                                             trig_observation=not args.angle_obs,
+                                             init_angle_noise_rad=0.2, init_rate_noise=0.2))
+    cfg = replace(_cfg(args, 400_000, 800 * n_envs), actor_out_init=None, noise_spread=4.0)
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
         return PolicySpec(act=act, homogeneous=not dr, action_limit_nd=env.action_limit,
@@ -112,14 +117,14 @@ def _slung(args: argparse.Namespace, variant: str, form: ActionForm) -> TrainSet
     lag_max = 0.0
     if variant == "homogeneous" and form is ActionForm.ACCELERATION:
         lag_max = DEFAULT_LAG_TAU_MAX if args.lag_tau_max is None else args.lag_tau_max
-    env_cfg = SlungLoadEnvConfig(n_envs=args.n_envs, variant=variant, action_form=form,
+    env_cfg = SlungLoadEnvConfig(n_envs=args.n_envs or 32, variant=variant, action_form=form,
                                  lag_tau_range=(0.0, lag_max))
     env = SlungLoadBatchEnv(env_cfg)
     # the paper's noise variance 0.6 (a standard deviation of 0.77, more than the 0.5 g limit
     # of the acceleration: near bang-bang exploration, which this task learns from; a noise of
     # 10 % of the limit left the policy standing still), decaying linearly to 5 % of the limit
     lim = env.action_limit
-    cfg = replace(_cfg(args, 200_000, 2 * env_cfg.horizon * args.n_envs),
+    cfg = replace(_cfg(args, 200_000, 2 * env_cfg.horizon * env_cfg.n_envs),
                   noise_variance_final=min(0.6, (0.05 * lim) ** 2))
     hom = variant == "homogeneous"
 

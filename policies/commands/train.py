@@ -34,7 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="slung load, homogeneous: normalized force F/(m g) or acceleration x''/g")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--steps", type=int, default=None, help="environment transitions")
-    p.add_argument("--n-envs", type=int, default=32)
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="copies stepped together (default 16 pendulum, 32 slung load)")
     p.add_argument("--updates-per-step", type=float, default=None,
                    help="gradient updates per environment transition")
     p.add_argument("--batch-size", type=int, default=256)
