@@ -30,6 +30,7 @@ class ParamSpec:
     min_value: float
     max_value: float
     description: str
+    is_read_only: bool = False
 
     @property
     def is_int(self) -> bool:
@@ -79,9 +80,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("GF_BOX_E_MAX", 10.0, 0.0, 1000.0, "geofence box, east maximum [m, local NED]"),
     _f("GF_MAX_VER_DIST", 10.0, 0.0, 1000.0, "geofence ceiling above home [m] (0: none)"),
     _i("EKF2_EV_CTRL", 15, 0, 15, "external vision fusion bits: 1 hpos 2 vpos 4 vel 8 yaw"),
-    _f("EKF2_EV_DELAY", 0.0, 0.0, 300.0, "external vision delay [ms]"),
     _f("SIM_SLUP_LINELEN", 0.5, 0.01, 50.0, "sim: slung-load cable length [m]"),
-    _f("SIM_SLUP_WEIGHT", 0.062, 0.001, 100.0, "sim: slung-load mass [kg]"),
+    ParamSpec("SIM_SLUP_WEIGHT", MAV_PARAM_TYPE_REAL32, 0.062, 0.001, 100.0,
+              "sim: slung-load mass [kg] (read-only: load.mass_kg of the vehicle file)", is_read_only=True),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in PARAM_SPECS}
@@ -112,7 +113,7 @@ class ParamStore:
             spec = SPEC_BY_NAME.get(name)
             if spec is None:
                 raise KeyError(f"unknown parameter {name!r}")
-            result = self.set(name, value, spec.param_type)
+            result = self.set(name, value, spec.param_type, is_startup=True)
             if not result.accepted:
                 raise ValueError(f"parameter {name}: {result.reason}")
 
@@ -148,12 +149,17 @@ class ParamStore:
         """Call ``listener(name, value)`` after each accepted change."""
         self._listeners.append(listener)
 
-    def set(self, name: str, value: float, param_type: int) -> ParamSetResult:
-        """Validate and store; the result says why a value was refused."""
+    def set(self, name: str, value: float, param_type: int, *, is_startup: bool = False) -> ParamSetResult:
+        """Validate and store; the result says why a value was refused.
+
+        Read-only parameters change only at start-up (from the vehicle file).
+        """
         spec = SPEC_BY_NAME.get(name)
         if spec is None:
             return ParamSetResult(False, name, math.nan, "unknown parameter")
         current = self._values[name]
+        if spec.is_read_only and not is_startup:
+            return ParamSetResult(False, name, current, "read-only")
         if param_type != spec.param_type:
             return ParamSetResult(False, name, current, f"wrong type {param_type} (expects {spec.param_type})")
         if not math.isfinite(value):
