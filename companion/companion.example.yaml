@@ -23,7 +23,7 @@ link:                         # MAVLink to the autopilot
   backend: pymavlink          # pymavlink (asyncio + pymavlink codec) or mavsdk (PX4 only, cannot sign)
   system_id: 1                # our system id (the autopilot's, as PX4 expects of its companion)
   component_id: 191           # MAV_COMP_ID_ONBOARD_COMPUTER
-  target_system: 1
+  target_system: null        # the autopilot's system id; null = the first autopilot heard
   target_component: 1
   heartbeat_hz: 1.0           # own HEARTBEAT as MAV_TYPE_ONBOARD_CONTROLLER
   connect_timeout_s: 10.0     # bounded wait for the autopilot's first HEARTBEAT

@@ -155,7 +155,8 @@ class LinkConfig:
     """This companion's MAVLink system id (same system as the autopilot, as PX4 expects)."""
     component_id: int = 191
     """MAV_COMP_ID_ONBOARD_COMPUTER."""
-    target_system: int = 1
+    target_system: int | None = None
+    """The autopilot's system id; null takes the first autopilot heard."""
     target_component: int = 1
     heartbeat_hz: float = 1.0
     """Own HEARTBEAT rate (MAV_TYPE_ONBOARD_CONTROLLER)."""
@@ -181,7 +182,7 @@ class LinkConfig:
         )
         for key in ("system_id", "component_id", "target_system", "target_component"):
             v = getattr(self, key)
-            _require(1 <= v <= 255, key, f"must be in 1..255, got {v}")
+            _require(v is None or 1 <= v <= 255, key, f"must be in 1..255, got {v}")
         _require(0.2 <= self.heartbeat_hz <= 10.0, "heartbeat_hz", "must be in [0.2, 10] Hz")
         _require(self.connect_timeout_s > 0, "connect_timeout_s", "must be > 0")
         _require(self.command_timeout_s > 0, "command_timeout_s", "must be > 0")

@@ -51,6 +51,7 @@ from companion.setpoints import (
     transfer_accel,
 )
 from companion.supervisor import (
+    AbortReason,
     Decision,
     Observation,
     Phase,
@@ -61,6 +62,18 @@ from companion.supervisor import (
 
 Array = NDArray[np.float64]
 PHASE_INDEX = {p: i for i, p in enumerate(Phase)}
+ABORT_INDEX = {r: i for i, r in enumerate(AbortReason)}
+FRAMELOG_COLUMNS = (
+    "t_s", "frame", "synthetic", "phase", "abort",
+    "drone_x_m", "drone_y_m", "drone_z_m", "drone_vx_m_s", "drone_vy_m_s", "drone_vz_m_s",
+    "load_x_m", "load_y_m", "load_z_m", "tilt_rad",
+    "swing_rad", "swing_across_rad", "swing_rate_rad_s", "swing_across_rate_rad_s",
+    "cable_m", "cable_geometric_m", "cable_dynamic_m", "cable_valid", "drone_stale", "load_stale",
+    "z0", "z1", "z2", "z3", "u_nd", "accel_cmd_m_s2", "force_cmd_n", "sampled",
+    "sp_x_m", "sp_y_m", "sp_z_m", "sp_vx_m_s", "sp_vy_m_s", "sp_vz_m_s",
+    "sp_ax_m_s2", "sp_ay_m_s2", "sp_az_m_s2", "sp_qw", "sp_qx", "sp_qy", "sp_qz", "sp_thrust_nd",
+    "compute_s",
+)  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,6 +205,13 @@ class FlightPipeline:
         """The current phase."""
         return self.supervisor.phase
 
+    def finish(self, inp: FrameInput) -> None:
+        """Work that may wait until the setpoint has left: the cable estimators."""
+        if not inp.is_synthetic:
+            self.estimator.update_cable(
+                inp.t_s, inp.drone_pos_ned_m, inp.drone_q_wxyz, inp.load_pos_ned_m
+            )
+
     def step(self, inp: FrameInput, vehicle: VehicleView) -> StepOutput:
         """One frame: exactly one setpoint, stamped ``time_boot_ms = round(t_s * 1000)``."""
         est = self.estimator.update(
@@ -319,3 +339,45 @@ class FlightPipeline:
             )
             return att, cmd
         return self._position(ref), cmd
+
+
+def step_row(
+    out: StepOutput, frame_number: int, synthetic: bool, compute_s: float
+) -> dict[str, float]:
+    """One per-frame log row (see :data:`FRAMELOG_COLUMNS`)."""
+    e, d, sp, pol = out.estimate, out.decision, out.setpoint, out.policy
+    row: dict[str, float] = {
+        "t_s": out.t_s, "frame": float(frame_number), "synthetic": float(synthetic),
+        "phase": float(PHASE_INDEX[d.phase]),
+        "abort": float(-1 if d.reason is None else ABORT_INDEX[d.reason]),
+        "tilt_rad": e.tilt_rad, "cable_m": e.cable_length_m, "cable_geometric_m": e.cable_length_geometric_m,
+        "cable_dynamic_m": e.cable_length_dynamic_m, "cable_valid": float(e.cable_length_valid),
+        "drone_stale": float(e.drone_stale_frames), "load_stale": float(e.load_stale_frames),
+        "swing_rad": e.swing_rad[0], "swing_across_rad": e.swing_rad[1],
+        "swing_rate_rad_s": e.swing_rate_rad_s[0], "swing_across_rate_rad_s": e.swing_rate_rad_s[1],
+        "compute_s": compute_s,
+    }  # fmt: skip
+    for i, axis in enumerate("xyz"):
+        row[f"drone_{axis}_m"] = e.drone_pos_ned_m[i]
+        row[f"drone_v{axis}_m_s"] = e.drone_vel_ned_m_s[i]
+        row[f"load_{axis}_m"] = e.load_pos_ned_m[i]
+    if pol is not None:
+        for i, v in enumerate(pol.observation[:4]):
+            row[f"z{i}"] = float(v)
+        row.update(
+            u_nd=pol.u_nd,
+            accel_cmd_m_s2=pol.accel_m_s2,
+            force_cmd_n=pol.force_n,
+            sampled=float(pol.sampled),
+        )
+    if isinstance(sp, PositionTarget):
+        for name, vec in (("", sp.pos_ned_m), ("v", sp.vel_ned_m_s), ("a", sp.acc_ned_m_s2)):
+            if vec is not None:
+                unit = "_m" if name == "" else ("_m_s" if name == "v" else "_m_s2")
+                for i, axis in enumerate("xyz"):
+                    row[f"sp_{name}{axis}{unit}"] = float(vec[i])
+    elif isinstance(sp, AttitudeTarget):
+        for i, c in enumerate("wxyz"):
+            row[f"sp_q{c}"] = float(sp.q_wxyz[i])
+        row["sp_thrust_nd"] = sp.thrust_nd
+    return row

@@ -102,6 +102,7 @@ def fly(
         if hook is not None:
             inp = hook(k, inp, pipe)
         out = pipe.step(inp, veh.view())
+        pipe.finish(inp)
         setpoints.append(out.setpoint)
         ph = out.decision.phase
         if ph is Phase.PREFLIGHT:

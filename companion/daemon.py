@@ -1,0 +1,416 @@
+"""The onboard daemon: one ``asyncio.TaskGroup``, one named task per concern.
+
+Tasks: ``control`` (driven by mocap frames: every frame goes through
+:class:`companion.pipeline.FlightPipeline` and is answered with exactly one
+setpoint whose ``time_boot_ms`` is the frame's timestamp in ms, which the mock
+vehicle's lockstep relies on), ``vision`` (the drone's pose to the autopilot as
+VISION_POSITION_ESTIMATE at ``link.vision_rate_hz`` of mocap time), ``supervisor``
+(runs the slow commands the phase asks for: preflight checks, OFFBOARD + arm,
+land, disarm), ``mocap`` (frame rate and staleness for the status),
+``log-writer`` (per-frame rows to the columnar log, off the control path) and
+``status`` (JSON snapshots for the dashboard). The link's receive path is its
+datagram protocol and its HEARTBEAT task lives in :class:`MavlinkLink`.
+
+Time: the loop runs on mocap time. While no frame arrives the control task ticks
+every ``tick_s`` of wall time with a synthetic frame stamped on the autopilot's
+clock (its telemetry's ``time_boot_ms``, offset to mocap time at the last frame),
+so the supervisor's stale-mocap failsafe and the setpoint stream go on.
+
+Link loss: the companion keeps answering frames, but the autopilot no longer
+hears them; its own offboard-loss failsafe (``COM_OF_LOSS_T`` then
+``COM_OBL_RC_ACT``, checked in preflight) flies the vehicle. The supervisor holds
+and, once the link returns, lands (or notices the vehicle already did).
+
+Every wait is bounded; ``finally`` commands the safe action (a hold setpoint,
+then LAND when airborne) before the sockets and logs close.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import signal
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.adapters import frame_input, link_config_from, natnet_config_from, quat_to_rpy
+from companion.config import CompanionConfig
+from companion.estimation import CableSource
+from companion.homogenized import PolicyRunner
+from companion.link.base import FlightMode, LandedState, LinkError
+from companion.link.mavlink import MavlinkLink
+from companion.logs.framelog import FrameLogWriter
+from companion.logs.tlog import TlogWriter
+from companion.mocap.frames import MocapFrame
+from companion.mocap.natnet import NatNetClient
+from companion.pipeline import (
+    FRAMELOG_COLUMNS,
+    FlightPipeline,
+    FrameInput,
+    StepOutput,
+    VehicleView,
+    step_row,
+)
+from companion.setpoints import AttitudeTarget
+from companion.status import StatusPublisher, build_status
+from companion.supervisor import Phase
+
+log = logging.getLogger(__name__)
+
+FRAME_QUEUE = 64
+LATENCY_WINDOW = 2048
+
+
+class _StopError(Exception):
+    """Raised inside the TaskGroup to end every task."""
+
+
+class Daemon:
+    """``await Daemon(cfg, runner, cable).run()`` flies one mission and returns an exit code."""
+
+    def __init__(
+        self,
+        cfg: CompanionConfig,
+        runner: PolicyRunner,
+        cable: CableSource,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        run_dir: Path | None = None,
+        tick_s: float = 0.02,
+        install_signal_handlers: bool = False,
+    ) -> None:
+        self.cfg = cfg
+        self.pipeline = FlightPipeline(cfg, runner, cable)
+        self.clock = clock
+        self.run_dir = run_dir
+        self.tick_s = tick_s
+        self.install_signal_handlers = install_signal_handlers
+        self.link: MavlinkLink | None = None
+        self.mocap: NatNetClient | None = None
+        self._frames: asyncio.Queue[MocapFrame] = asyncio.Queue(maxsize=FRAME_QUEUE)
+        self._rows: deque[dict[str, float] | tuple[StepOutput, int, bool, float]] = deque(
+            maxlen=8192
+        )
+        self._framelog: FrameLogWriter | None = None
+        self._tlog: TlogWriter | None = None
+        self._done = asyncio.Event()
+        self._phase_changed = asyncio.Event()
+        self.latencies_s: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.counters = {
+            "frames": 0,
+            "synthetic_ticks": 0,
+            "frame_overflow": 0,
+            "send_errors": 0,
+            "vision": 0,
+        }
+        self._last_frame: MocapFrame | None = None
+        self._last_frame_vehicle_ms: int | None = None
+        self._last_t_s = 0.0
+        self._last_output: StepOutput | None = None
+        self._mocap_rate_hz = math.nan
+        self._stop_deadline: float | None = None
+        self.exit_reason = ""
+
+    # ---------------------------------------------------------------- lifecycle
+
+    def request_stop(self) -> None:
+        """SIGINT/SIGTERM: hold, then land; the daemon exits once idle (bounded)."""
+        if not self.pipeline.commands.stop_requested:
+            log.warning("stop requested: holding, then landing")
+            self.pipeline.commands.stop_requested = True
+            self._stop_deadline = self.clock() + self.cfg.safety.shutdown_timeout_s
+
+    def _open_logs(self) -> None:
+        if self.run_dir is None:
+            return
+        if self.cfg.logs.tlog:
+            self._tlog = TlogWriter(self.run_dir / "flight.tlog").start()
+        if self.cfg.logs.framelog:
+            meta = {"policy": self.pipeline.runner.manifest.name, "mode": self.cfg.policy.mode.value,
+                    "phases": [p.value for p in Phase]}  # fmt: skip
+            self._framelog = FrameLogWriter(
+                self.run_dir / "frames.hlf", FRAMELOG_COLUMNS, meta=meta,
+                block_period_s=min(0.05, self.cfg.logs.flush_interval_s / 2),
+            ).start()  # fmt: skip
+
+    async def run(self) -> int:
+        """Fly one mission: 0 when it ended without an abort, 1 after an abort, 2 on a failure to start."""
+        loop = asyncio.get_running_loop()
+        self._open_logs()
+        status_pub = StatusPublisher(self.cfg.status.address) if self.cfg.status.enabled else None
+        try:
+            self.link = await MavlinkLink.open(
+                link_config_from(self.cfg), self.clock, tlog=self._tlog
+            )
+            self.mocap = NatNetClient(
+                natnet_config_from(self.cfg), self.clock, on_frame=self._on_frame
+            )
+            await self.mocap.start()
+            if self.install_signal_handlers:
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    loop.add_signal_handler(sig, self.request_stop)
+            try:
+                async with asyncio.TaskGroup() as tg:
+                    tg.create_task(self._control_loop(), name="control")
+                    tg.create_task(self._vision_loop(), name="vision")
+                    tg.create_task(self._supervisor_loop(), name="supervisor")
+                    tg.create_task(self._mocap_loop(), name="mocap")
+                    tg.create_task(self._log_writer_loop(), name="log-writer")
+                    if status_pub is not None:
+                        tg.create_task(self._status_loop(status_pub), name="status")
+                    await self._done.wait()
+                    raise _StopError
+            except* _StopError:
+                pass
+        except (OSError, LinkError, TimeoutError) as exc:
+            self.exit_reason = f"could not start: {exc}"
+            log.error("%s", self.exit_reason)
+            return 2
+        finally:
+            if self.install_signal_handlers:
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    loop.remove_signal_handler(sig)
+            await self._shutdown(status_pub)
+        abort = self.pipeline.supervisor.abort
+        self.exit_reason = self.exit_reason or (
+            "mission complete" if abort is None else abort.message
+        )
+        return 0 if abort is None and self.pipeline.phase is Phase.IDLE else 1
+
+    async def _shutdown(self, status_pub: StatusPublisher | None) -> None:
+        """Safe action first (bounded), then close mocap, link, logs."""
+        link = self.link
+        if link is not None and link.is_link_alive() and link.status.value is not None:
+            v = link.status.value
+            if v.is_armed and v.landed_state is not LandedState.ON_GROUND:
+                est = self.pipeline.estimator.last
+                if est is not None and est.drone_valid:
+                    with contextlib.suppress(ValueError):
+                        link.send_position_target_local_ned(
+                            round(self._last_t_s * 1000) & 0xFFFFFFFF, est.drone_pos_ned_m
+                        )
+                with contextlib.suppress(LinkError, TimeoutError):
+                    async with asyncio.timeout(3.0):
+                        await link.land()
+        if self.mocap is not None:
+            await self.mocap.close()
+        if link is not None:
+            await link.close()
+        self._drain_rows()
+        if self._framelog is not None:
+            await asyncio.to_thread(self._framelog.close)
+        if self._tlog is not None:
+            await asyncio.to_thread(self._tlog.close)
+        if status_pub is not None:
+            status_pub.close()
+
+    # ---------------------------------------------------------------- control
+
+    def _on_frame(self, frame: MocapFrame) -> None:
+        try:
+            self._frames.put_nowait(frame)
+        except asyncio.QueueFull:
+            self._frames.get_nowait()
+            self._frames.put_nowait(frame)
+            self.counters["frame_overflow"] += 1
+
+    def _vehicle_view(self) -> VehicleView:
+        assert self.link is not None
+        v = self.link.status.value
+        if v is None:
+            return VehicleView(False, False, False, True)
+        landed = v.landed_state is LandedState.ON_GROUND or (
+            v.landed_state is LandedState.UNDEFINED and not v.is_armed
+        )
+        return VehicleView(
+            self.link.is_link_alive(), v.is_armed, v.mode is FlightMode.OFFBOARD, landed
+        )
+
+    def _synthetic_input(self) -> FrameInput:
+        """A tick without a frame, stamped on the autopilot's clock (else the local one)."""
+        assert self.link is not None
+        v = self.link.status.value
+        t = self._last_t_s + self.tick_s
+        if v is not None and self._last_frame_vehicle_ms is not None and v.local_time_boot_ms:
+            t = max(
+                t, self._last_t_s + (v.local_time_boot_ms - self._last_frame_vehicle_ms) / 1000.0
+            )
+        number = self._last_frame.frame_number if self._last_frame is not None else 0
+        return FrameInput(t, number, None, None, None, is_synthetic=True)
+
+    async def _control_loop(self) -> None:
+        assert self.link is not None
+        link = self.link
+        while True:
+            synthetic = False
+            try:
+                async with asyncio.timeout(self.tick_s):
+                    frame = await self._frames.get()
+                inp = frame_input(frame)
+                arrival = frame.recv_time_s
+                self._last_frame = frame
+                v = link.status.value
+                self._last_frame_vehicle_ms = v.local_time_boot_ms if v is not None else None
+            except TimeoutError:
+                inp = self._synthetic_input()
+                arrival = self.clock()
+                synthetic = True
+                self.counters["synthetic_ticks"] += 1
+            before = self.pipeline.phase
+            out = self.pipeline.step(inp, self._vehicle_view())
+            self._send(out)
+            compute_s = self.clock() - arrival
+            self.pipeline.finish(inp)
+            self._last_t_s = max(self._last_t_s, inp.t_s)
+            self._last_output = out
+            if not synthetic:
+                self.counters["frames"] += 1
+                self.latencies_s.append(compute_s)
+            self._rows.append((out, inp.frame_number, synthetic, compute_s))
+            if out.decision.phase is not before:
+                log.info("phase %s -> %s %s", before.value, out.decision.phase.value,
+                         out.decision.reason.message if out.decision.reason else "")  # fmt: skip
+                self._phase_changed.set()
+            if self._stop_deadline is not None and self.clock() > self._stop_deadline:
+                self.exit_reason = (
+                    "shutdown timeout: exiting with the vehicle in the autopilot's hands"
+                )
+                self._done.set()
+
+    def _send(self, out: StepOutput) -> None:
+        assert self.link is not None
+        sp = out.setpoint
+        try:
+            if isinstance(sp, AttitudeTarget):
+                self.link.send_attitude_target(out.time_boot_ms, sp.q_wxyz, sp.thrust_nd)
+            else:
+                self.link.send_position_target_local_ned(
+                    out.time_boot_ms, sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, sp.yaw_rad
+                )
+        except ValueError as exc:  # a non-finite value: never sent, counted, hold instead
+            self.counters["send_errors"] += 1
+            log.error("setpoint refused by the encoder (%s): sending a zero-velocity hold", exc)
+            self.link.send_position_target_local_ned(
+                out.time_boot_ms, None, np.zeros(3), None, None
+            )
+
+    # ---------------------------------------------------------------- other tasks
+
+    async def _vision_loop(self) -> None:
+        """The drone's pose to the autopilot, paced on mocap time."""
+        assert self.mocap is not None and self.link is not None
+        period_s = 1.0 / self.cfg.link.vision_rate_hz
+        last_t = -math.inf
+        while True:
+            try:
+                frame = await self.mocap.latest.wait_next(1.0)
+            except TimeoutError:
+                continue
+            d = frame.drone
+            if d is None or not d.tracking_valid or frame.timestamp_s - last_t < period_s - 1e-6:
+                continue
+            last_t = frame.timestamp_s
+            with contextlib.suppress(ValueError):
+                usec = max(0, round(frame.timestamp_s * 1e6))
+                self.link.send_vision_position_estimate(usec, d.pos_ned_m, quat_to_rpy(d.q_wxyz))
+                self.counters["vision"] += 1
+
+    async def _supervisor_loop(self) -> None:
+        """Run the command each phase needs, once per entry, and report back."""
+        assert self.link is not None
+        link, cmds = self.link, self.pipeline.commands
+        handled: Phase | None = None
+        while True:
+            phase = self.pipeline.phase
+            if phase is not handled:
+                handled = phase
+                if phase is Phase.PREFLIGHT:
+                    await self._preflight()
+                elif phase is Phase.ARM:
+                    try:
+                        await link.set_mode(FlightMode.OFFBOARD)
+                        await link.arm()
+                    except (LinkError, TimeoutError) as exc:
+                        log.error("arming failed: %s", exc)
+                        cmds.arm_failed = True
+                elif phase is Phase.LAND:
+                    await self._land()
+                elif phase is Phase.IDLE:
+                    self._done.set()
+                    return
+            self._phase_changed.clear()
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(0.05):
+                    await self._phase_changed.wait()
+
+    async def _preflight(self) -> None:
+        assert self.link is not None
+        cmds = self.pipeline.commands
+        if not self.cfg.link.check_failsafe_params:
+            cmds.preflight_ok, cmds.preflight_message = True, "failsafe parameter checks disabled"
+            return
+        try:
+            report = await self.link.check_preflight()
+        except (LinkError, TimeoutError) as exc:
+            cmds.preflight_ok, cmds.preflight_message = False, f"preflight checks failed: {exc}"
+            return
+        cmds.preflight_message = "; ".join(f.message for f in report.findings)
+        cmds.preflight_ok = report.ok
+        if not report.ok:
+            log.error("preflight refused: %s", "; ".join(report.refusals))
+
+    async def _land(self) -> None:
+        """LAND, retried while the phase stays LAND (the link may be down)."""
+        assert self.link is not None
+        while self.pipeline.phase is Phase.LAND:
+            try:
+                await self.link.land()
+                return
+            except (LinkError, TimeoutError) as exc:
+                log.warning("land command failed (%s): retrying", exc)
+                await asyncio.sleep(0.5)
+
+    async def _mocap_loop(self) -> None:
+        """Frame rate (mocap time over frames) once a second, for the status."""
+        last_n, last_t = 0, math.nan
+        while True:
+            await asyncio.sleep(1.0)
+            f = self._last_frame
+            n = self.counters["frames"]
+            if f is not None and math.isfinite(last_t) and f.timestamp_s > last_t:
+                self._mocap_rate_hz = (n - last_n) / (f.timestamp_s - last_t)
+            last_n, last_t = n, (f.timestamp_s if f is not None else math.nan)
+
+    def _drain_rows(self) -> None:
+        while self._rows:
+            item = self._rows.popleft()
+            if self._framelog is not None and isinstance(item, tuple):
+                self._framelog.write(step_row(*item))
+
+    async def _log_writer_loop(self) -> None:
+        """Rows to the columnar log in batches, every ``logs.flush_interval_s`` / 2."""
+        period_s = self.cfg.logs.flush_interval_s / 2
+        while True:
+            await asyncio.sleep(period_s)
+            self._drain_rows()
+
+    def status_document(self) -> dict[str, Any]:
+        """The status snapshot (see :mod:`companion.status`)."""
+        assert self.link is not None and self.mocap is not None
+        return build_status(
+            self.pipeline, self.link, self.mocap, self._last_output, self.latencies_s,
+            self.counters, self._mocap_rate_hz, self.clock(),
+        )  # fmt: skip
+
+    async def _status_loop(self, pub: StatusPublisher) -> None:
+        period_s = 1.0 / self.cfg.status.rate_hz
+        while True:
+            await asyncio.sleep(period_s)
+            pub.publish(self.status_document())
