@@ -61,6 +61,20 @@ class VehicleOptions:
     link_faults: LinkFaults | None = None
     telemetry_rates_hz: Mapping[int, float] | None = None
 
+    @staticmethod
+    def ephemeral(clock: ClockConfig | None = None, **fields: Any) -> VehicleOptions:
+        """Options for a test or a campaign: every socket on an ephemeral loopback port.
+
+        The vehicle sends MAVLink only to whoever sends to it, and NatNet frames
+        to the client that sent NAT_CONNECT; ``fields`` set any other option.
+        """
+        return VehicleOptions(
+            mavlink=MavlinkConfig(bind_port=0, target_port=None),
+            mocap=MocapLinkConfig(command_port=0, data_port_target=None),
+            clock=clock or ClockConfig(),
+            **fields,
+        )
+
 
 class FaultControl:
     """The run-time fault API of a running vehicle (each call is logged with the sim time)."""
@@ -327,7 +341,7 @@ class MockVehicle:
             self._physics.set_cable_length(active.cable_length_m)
             self.events.add(t_s, EventKind.FAULT, "cable", f"scheduled: {active.cable_length_m:g} m")
 
-    def simulate_frame(self) -> PhysicsState:
+    def _simulate_frame(self) -> PhysicsState:
         """Advance the simulation by one frame (no I/O pacing); returns the new state."""
         t = self.sim_time_s
         self._apply_schedule(t)
@@ -360,7 +374,7 @@ class MockVehicle:
                     self._step_request.clear()
                     continue
                 self._step_budget -= 1
-            self.simulate_frame()
+            self._simulate_frame()
             pacer.frame_sent()
             # A mocap frame that never went out (lost, dropped, no client yet) has no answer to wait for.
             expects_answer = self._frame_was_sent or not self._mocap.is_enabled

@@ -14,8 +14,6 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_mock.clock import ClockConfig, ClockMode
 from sitl_mock.events import EventKind
 from sitl_mock.mavlink_client import MavlinkClient
-from sitl_mock.mavlink_io import MavlinkConfig
-from sitl_mock.mocap_link import MocapLinkConfig
 from sitl_mock.peer import LockstepPeer, hold_answer
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
@@ -31,11 +29,9 @@ def gusty() -> VehicleConfig:
 
 
 def options(seed: int) -> VehicleOptions:
-    return VehicleOptions(
+    return VehicleOptions.ephemeral(
+        ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.05, lockstep_first_timeout_s=10.0),
         vehicle=gusty(),
-        mavlink=MavlinkConfig(bind_port=0, target_port=None),
-        mocap=MocapLinkConfig(command_port=0, data_port_target=None),
-        clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.05, lockstep_first_timeout_s=10.0),
         seed=seed,
         params={"COM_FAIL_ACT_T": 0.5, "COM_OBL_RC_ACT": 4},
     )
