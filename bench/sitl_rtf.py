@@ -5,8 +5,9 @@ Prints ONE JSON object. Three measurements, each simulation seconds per wall sec
 * ``physics_only_rtf``: :class:`SlungLoadPhysics` plus :class:`CascadedController`
   holding a hover, one step per mocap frame (250 Hz), no I/O (target >= 200x);
 * ``vehicle_free_run_rtf``: the whole :class:`MockVehicle` (autopilot, telemetry
-  packed and sent, NatNet frames encoded) in LOCKSTEP with nobody answering, so it
-  free-runs;
+  packed and sent, NatNet frames built and encoded) in LOCKSTEP with no client, so
+  nothing is waited for; ``vehicle_free_run_no_mocap_rtf`` the same without the
+  NatNet emitter;
 * ``lockstep_client_rtf``: LOCKSTEP with a minimal pymavlink client in another
   process (:class:`sitl_mock.peer.LockstepPeer`) answering every NatNet frame with
   one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x).
@@ -83,15 +84,19 @@ def physics_only(cfg: VehicleConfig, seconds: float) -> float:
     return n * dt / (time.perf_counter() - t0)
 
 
-async def vehicle_free_run(seconds: float) -> float:
-    """RTF of the whole vehicle, lockstep with nobody answering (free-running)."""
+async def vehicle_free_run(seconds: float, mocap: bool = True) -> float:
+    """RTF of the whole vehicle, lockstep with nobody answering (free-running).
+
+    NatNet frames are built and encoded (the emitter's cost) but reach nobody;
+    with ``mocap`` False no emitter runs at all.
+    """
     options = VehicleOptions(
         mavlink=MavlinkConfig(bind_port=0, target_port=None),
-        mocap=MocapLinkConfig(command_port=0, data_port_target=None),
+        mocap=MocapLinkConfig(enabled=mocap, command_port=0, data_port_target=None),
         clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.01),
     )
     async with MockVehicle.start(options) as v:
-        assert await v.wait_until(lambda v: v.clock_stats.is_free_running, 5.0)
+        assert await v.wait_until(lambda v: v.frame >= 10, 5.0)
         f0, t0 = v.frame, time.perf_counter()
         assert await v.wait_until(lambda v: v.frame - f0 >= seconds / v.dt_s, 600.0)
         return (v.frame - f0) * v.dt_s / (time.perf_counter() - t0)
@@ -142,6 +147,7 @@ def main() -> None:
     cfg = VehicleConfig.default()
     phys = physics_only(cfg, args.seconds)
     free = asyncio.run(vehicle_free_run(args.seconds))
+    free_no_mocap = asyncio.run(vehicle_free_run(args.seconds, mocap=False))
     loop = asyncio.run(lockstep_with_client(args.seconds))
     print(json.dumps({
         "bench": "sitl_rtf",
@@ -150,6 +156,7 @@ def main() -> None:
         "physics_only_rtf": round(phys, 1),
         "physics_only_target": 200.0,
         "vehicle_free_run_rtf": round(free, 1),
+        "vehicle_free_run_no_mocap_rtf": round(free_no_mocap, 1),
         "lockstep_client_rtf": round(loop["rtf"], 1),
         "lockstep_client_target": 20.0,
         "lockstep_frames_answered": loop["answered"],
