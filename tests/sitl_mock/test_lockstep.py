@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import os
 
@@ -102,3 +103,32 @@ async def test_frames_that_never_went_out_are_not_waited_for() -> None:
         stats = v.clock_stats
         assert stats.timeouts == 0 and stats.unanswerable >= 100
         assert stats.answered >= 190 and not stats.is_free_running
+
+
+async def test_realtime_pacing_on_an_injected_wall_clock(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The real-time pacer sleeps until each frame's wall deadline and re-anchors when far behind."""
+    from sitl_mock import clock as clock_module
+    from sitl_mock.clock import Pacer
+
+    wall = [100.0]
+    sleeps: list[float] = []
+    real_sleep = asyncio.sleep
+
+    async def fake_sleep(delay: float) -> None:
+        sleeps.append(delay)
+        wall[0] += max(delay, 0.0)
+        await real_sleep(0)
+
+    monkeypatch.setattr(clock_module.asyncio, "sleep", fake_sleep)
+    pacer = Pacer(ClockConfig(mode=ClockMode.REALTIME, speed_factor=2.0, max_lag_s=0.25), lambda: wall[0])
+    await pacer.after_frame(0.004)  # anchors: due now
+    await pacer.after_frame(0.008)  # 4 ms of sim at 2x: 2 ms of wall later
+    assert sleeps[-1] == pytest.approx(0.002)
+    wall[0] += 0.001  # the frame's own work took 1 ms
+    await pacer.after_frame(0.012)
+    assert sleeps[-1] == pytest.approx(0.001)
+    wall[0] += 1.0  # a stall: far behind, count an overrun and re-anchor instead of racing
+    await pacer.after_frame(0.016)
+    assert pacer.overruns == 1 and sleeps[-1] == 0
+    await pacer.after_frame(0.020)
+    assert sleeps[-1] == pytest.approx(0.002)
