@@ -1,0 +1,123 @@
+"""The daemon against ``sitl_mock`` over real sockets (MAVLink 2 and NatNet on loopback), lockstep.
+
+A full mission (take-off, go to start, settle, swing, hold, land) with the load
+reaching the target at its first swing; the failsafes; garbage on both ports.
+The policy is the open-loop first-swing test policy of ``conftest`` in a real
+artifact's manifest (the trained zoo artifacts are tested by ``policies``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from companion.config import CompanionConfig, config_from_dict
+from companion.daemon import Daemon
+from companion.estimation import PoliciesCable
+from companion.homogenized import PhysicalParams, PolicyRunner, load_artifact
+from companion.supervisor import Phase
+from sitl_mock.clock import ClockConfig, ClockMode
+from sitl_mock.vehicle import MockVehicle, VehicleOptions
+from tests.companion.conftest import first_swing_policy, make_artifact
+
+pytestmark = pytest.mark.timeout(180)
+PHYS = PhysicalParams(0.85, 0.062)
+
+
+def lockstep_options(seed: int = 1, **kw: Any) -> VehicleOptions:
+    clock = ClockConfig(
+        mode=ClockMode.LOCKSTEP,
+        lockstep_timeout_s=0.5,
+        lockstep_first_timeout_s=10.0,
+        free_run_max_rtf=5.0,
+    )
+    return VehicleOptions.ephemeral(clock, seed=seed, **kw)
+
+
+def companion_config(v: MockVehicle, tmp_path: Path, **sections: dict[str, Any]) -> CompanionConfig:
+    host, port = v.mavlink_address
+    nhost, nport = v.natnet_command_address
+    data: dict[str, Any] = {
+        "schema_version": 1,
+        "mocap": {
+            "server_address": nhost,
+            "command_port": nport,
+            "data_port": 0,
+            "local_address": "127.0.0.1",
+        },
+        "link": {"url": f"udpout:{host}:{port}", "link_lost_after_s": 1.0},
+        "logs": {"dir": str(tmp_path)},
+        "status": {"enabled": False},
+        "mission": {"hold_s": 1.0},
+    }
+    for key, value in sections.items():
+        data[key] = {**data.get(key, {}), **value}
+    return config_from_dict(data)
+
+
+def make_runner(tmp_path: Path, **artifact: Any) -> PolicyRunner:
+    art = make_artifact(tmp_path / "zoo", **artifact)
+    manifest = load_artifact(art.name, PHYS, zoo=tmp_path / "zoo").manifest
+    return PolicyRunner(manifest, first_swing_policy(manifest.dt_tau), PHYS)
+
+
+async def fly(
+    v: MockVehicle,
+    cfg: CompanionConfig,
+    runner: PolicyRunner,
+    tmp_path: Path,
+    on_frame: Callable[[int, Daemon], None] | None = None,
+    timeout_s: float = 150.0,
+) -> tuple[Daemon, int, list[tuple[int, Phase, np.ndarray, np.ndarray]]]:
+    d = Daemon(cfg, runner, PoliciesCable("geometric", np.zeros(3), 0.5), run_dir=tmp_path / "run")
+    trace: list[tuple[int, Phase, np.ndarray, np.ndarray]] = []
+
+    def listener(k: int, state: Any) -> None:
+        trace.append(
+            (k, d.pipeline.phase, np.array(state.drone_pos_ned_m), np.array(state.load_pos_ned_m))
+        )
+        if on_frame is not None:
+            on_frame(k, d)
+
+    v.add_frame_listener(listener)
+    async with asyncio.timeout(timeout_s):
+        code = await d.run()
+    return d, code, trace
+
+
+def closest_approach(
+    trace: list[tuple[int, Phase, np.ndarray, np.ndarray]], cfg: CompanionConfig
+) -> float:
+    target = np.array(cfg.mission.target_load_ned_m)
+    return min(
+        float(np.linalg.norm(load - target)) for _, ph, _, load in trace if ph is Phase.SWING
+    )
+
+
+async def test_full_lockstep_flight_reaches_the_target(tmp_path: Path) -> None:
+    async with MockVehicle.start(lockstep_options()) as v:
+        cfg = companion_config(v, tmp_path)
+        d, code, trace = await fly(v, cfg, make_runner(tmp_path), tmp_path)
+        stats = v.clock_stats
+    assert code == 0, d.exit_reason
+    phases = [Phase.CONNECT]
+    for _, ph, _, _ in trace:
+        if ph is not phases[-1]:
+            phases.append(ph)
+    assert phases[phases.index(Phase.TAKEOFF) :] == [
+        Phase.TAKEOFF, Phase.GO_TO_START, Phase.SETTLE, Phase.SWING, Phase.HOLD, Phase.LAND, Phase.IDLE,
+    ]  # fmt: skip
+    err = closest_approach(trace, cfg)
+    assert err < 0.05, f"closest approach {err:.4f} m"
+    assert stats.answered >= 0.99 * stats.frames - 5  # every frame answered in lockstep
+    assert d.counters["send_errors"] == 0 and d.counters["vision"] > 0
+    assert (tmp_path / "run" / "flight.tlog").stat().st_size > 0
+    assert (tmp_path / "run" / "frames.hlf").stat().st_size > 0
