@@ -228,18 +228,22 @@ def _verify(problem: HomogenizationProblem, exprs: Sequence[sp.Expr], cases: Seq
     n = problem.n_state + 1
     idx = list(range(len(cases)))
     found = _ratios(exprs, names, cases, problem.params)
-    res = cost.evaluate(found[:, :n], idx)
-    ident = cost.evaluate(np.ones((len(cases), n)), idx)
-    ref_j: Sequence[float | None] = [None] * len(cases)
-    if all(s in problem.reference for s in problem.slot_names[:n]):
+    blocks = [found[:, :n], np.ones((len(cases), n))]
+    has_reference = all(s in problem.reference for s in problem.slot_names[:n])
+    if has_reference:
         ref_exprs = [parse_reference(problem.reference[s], names) for s in problem.slot_names[:n]]
-        ref_j = cost.evaluate(_ratios(ref_exprs, names, cases, problem.params), idx).j_h.tolist()
+        blocks.append(_ratios(ref_exprs, names, cases, problem.params))
+    # one batched evaluation for the found, the untransformed and the reference loops
+    both = cost.evaluate(np.concatenate(blocks), idx * len(blocks))
+    k = len(cases)
+    res_j, res_g, ident_j = both.j_h[:k], both.gamma[:k], both.j_h[k : 2 * k]
+    ref_j: list[float | None] = both.j_h[2 * k :].tolist() if has_reference else [None] * k
     checks = tuple(
         CaseCheck(
-            label=c.label, j_h=float(res.j_h[i]), gamma=float(res.gamma[i]),
+            label=c.label, j_h=float(res_j[i]), gamma=float(res_g[i]),
             zeta_ratio=float(found[i, -1]),
-            time_error=abs(math.log(res.gamma[i] * found[i, -1])) if found[i, -1] > 0 else math.inf,
-            j_h_identity=float(ident.j_h[i]), j_h_reference=ref_j[i],
+            time_error=abs(math.log(res_g[i] * found[i, -1])) if found[i, -1] > 0 else math.inf,
+            j_h_identity=float(ident_j[i]), j_h_reference=ref_j[i],
         )
         for i, c in enumerate(cases)
     )

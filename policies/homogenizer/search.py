@@ -14,8 +14,9 @@ is the parsimony pressure. Every distinct (case, coefficient values) pair is
 simulated once: identical numbers from different trees share a cached cost.
 
 Termination (:class:`Termination`): the best cost reaches ``target_cost``; or
-``max_generations``; or ``patience`` generations without a better fitness; or
-the wall-clock budget of the injected clock.
+``max_generations``; or the wall-clock budget of the injected clock; or
+``patience`` generations without a better fitness once ``restarts`` fresh
+populations have been tried (each restart is triggered by such a stall).
 
 DEAP draws from the standard library's global ``random``; the search seeds it
 from the injected ``numpy.random.Generator`` and restores its previous state
@@ -33,7 +34,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
-from deap import tools
+from deap import gp, tools
 
 from policies.homogenizer.cost import FAILED_COST, CostSettings, HomogeneityCost
 from policies.homogenizer.problem import Array, Case, HomogenizationProblem
@@ -55,7 +56,7 @@ class Termination(enum.Enum):
 
     CONVERGED = "the best cost reached the target"
     MAX_GENERATIONS = "the generation limit was reached"
-    STAGNATION = "the best fitness stopped improving"
+    STAGNATION = "the best fitness stopped improving, restarts included"
     TIME_BUDGET = "the wall-clock budget ran out"
 
 
@@ -64,11 +65,13 @@ class SearchSettings:
     """GP and termination settings; the defaults suit the built-in problems."""
 
     population: int = 200
-    max_generations: int = 60
+    max_generations: int = 100
     target_cost: float = 1e-4
     """Mean cost below which the search stops (exact transformations sit near 1e-6)."""
-    patience: int = 15
-    """Generations without a better best fitness before stopping."""
+    patience: int = 10
+    """Generations without a better fitness before a restart (or the stop, once restarts run out)."""
+    restarts: int = 3
+    """Fresh populations tried after stagnation before giving up."""
     time_budget_s: float = 300.0
     cx_prob: float = 0.6
     mut_prob: float = 0.4
@@ -84,6 +87,8 @@ class SearchSettings:
             raise ValueError("population must be >= 4 and 1 <= elite < population")
         if self.max_generations < 1 or self.patience < 1 or self.tournament_size < 2:
             raise ValueError("max_generations, patience >= 1 and tournament_size >= 2 required")
+        if self.restarts < 0:
+            raise ValueError("restarts must be >= 0")
         if not (0.0 <= self.cx_prob <= 1.0 and 0.0 <= self.mut_prob <= 1.0):
             raise ValueError("cx_prob and mut_prob must lie in [0, 1]")
         if self.time_budget_s <= 0.0 or self.target_cost < 0.0 or self.size_penalty < 0.0:
@@ -118,6 +123,7 @@ class SearchResult:
     zeta_ratio: tuple[float, ...]
     termination: Termination
     generations: int
+    restarts: int
     n_evaluated: int
     """Individuals whose fitness was computed."""
     n_simulated: int
@@ -249,17 +255,19 @@ def search(
     fit = _Fitness(problem, cases, cost, TreeEvaluator(pset, names), st)
     n_slots = len(problem.slot_names)
     history: list[Generation] = []
+    restarts = 0
     with _seeded_stdlib_random(rng):
         pop = [random_individual(pset, n_slots, st.init_max_depth) for _ in range(st.population)]
         fit.assign(pop)
-        hof = tools.HallOfFame(st.elite)
+        hof = tools.HallOfFame(st.elite)  # this run's elite
         hof.update(pop)
+        overall = tools.HallOfFame(1)  # best over all restarts
+        overall.update(pop)
         best_seen = hof[0].fitness.values[0]
         stale = 0
-        termination = Termination.MAX_GENERATIONS
         gen = 0
         while True:
-            best = hof[0]
+            best = overall[0]
             history.append(
                 Generation(gen, best.fitness.values[0], best.cost, best.size,
                            cost.n_simulated, clock() - start)
@@ -272,50 +280,71 @@ def search(
             if gen >= st.max_generations:
                 termination = Termination.MAX_GENERATIONS
                 break
-            if stale >= st.patience:
-                termination = Termination.STAGNATION
-                break
             if clock() - start >= st.time_budget_s:
                 termination = Termination.TIME_BUDGET
                 break
+            if stale >= st.patience:
+                if restarts >= st.restarts:
+                    termination = Termination.STAGNATION
+                    break
+                # Restart: a fresh population, away from the basin this one settled in.
+                restarts += 1
+                pop = [random_individual(pset, n_slots, st.init_max_depth) for _ in range(st.population)]
+                fit.assign(pop)
+                hof = tools.HallOfFame(st.elite)
+                hof.update(pop)
+                best_seen, stale = hof[0].fitness.values[0], 0
+                gen += 1
+                overall.update(pop)
+                continue
             gen += 1
-            parents = tools.selTournament(pop, st.population - st.elite, st.tournament_size)
-            offspring = [_clone(p) for p in parents]
-            for i in range(1, len(offspring), 2):
-                if random.random() < st.cx_prob:
-                    mate(offspring[i - 1], offspring[i], st.max_height)
-                    del offspring[i - 1].fitness.values, offspring[i].fitness.values
-            seen = {fit.semantic_key(e) for e in hof}
-            for child in offspring:
-                if random.random() < st.mut_prob:
-                    mutate(child, pset, st.max_height)
-                    del child.fitness.values
-                # Duplicate elimination: a child that computes the same coefficients as one
-                # already kept is mutated again (a few tries), so the population keeps exploring.
-                key = fit.semantic_key(child)
-                for _ in range(DEDUP_TRIES):
-                    if key not in seen:
-                        break
-                    mutate(child, pset, st.max_height)
-                    del child.fitness.values
-                    key = fit.semantic_key(child)
-                seen.add(key)
+            offspring = _breed(pop, hof, fit, pset, st)
             fit.assign([c for c in offspring if not c.fitness.valid])
             pop = [_clone(e) for e in hof] + offspring
             hof.update(pop)
+            overall.update(pop)
             if hof[0].fitness.values[0] < best_seen * (1.0 - 1e-9):
                 best_seen = hof[0].fitness.values[0]
                 stale = 0
             else:
                 stale += 1
-    best = hof[0]
+    best = overall[0]
     j_h, gamma, zeta = fit.details(best)
     return SearchResult(
-        trees=best.key(), terminals=tuple(names), cost=float(best.cost), fitness=float(best.fitness.values[0]),
-        j_h=j_h, gamma=gamma, zeta_ratio=zeta, termination=termination, generations=gen,
-        n_evaluated=fit.n_evaluated, n_simulated=cost.n_simulated, elapsed_s=clock() - start,
-        history=tuple(history),
+        trees=best.key(), terminals=tuple(names), cost=float(best.cost),
+        fitness=float(best.fitness.values[0]), j_h=j_h, gamma=gamma, zeta_ratio=zeta,
+        termination=termination, generations=gen, restarts=restarts, n_evaluated=fit.n_evaluated,
+        n_simulated=cost.n_simulated, elapsed_s=clock() - start, history=tuple(history),
     )
+
+
+def _breed(
+    pop: Sequence[MultiTree], hof: tools.HallOfFame, fit: _Fitness, pset: gp.PrimitiveSet,
+    st: SearchSettings,
+) -> list[MultiTree]:
+    """Tournament selection, slot-wise crossover and mutation, duplicate elimination."""
+    parents = tools.selTournament(pop, st.population - st.elite, st.tournament_size)
+    offspring = [_clone(p) for p in parents]
+    for i in range(1, len(offspring), 2):
+        if random.random() < st.cx_prob:
+            mate(offspring[i - 1], offspring[i], st.max_height)
+            del offspring[i - 1].fitness.values, offspring[i].fitness.values
+    seen = {fit.semantic_key(e) for e in hof}
+    for child in offspring:
+        if random.random() < st.mut_prob:
+            mutate(child, pset, st.max_height)
+            del child.fitness.values
+        # Duplicate elimination: a child that computes the same coefficients as one
+        # already kept is mutated again (a few tries), so the population keeps exploring.
+        key = fit.semantic_key(child)
+        for _ in range(DEDUP_TRIES):
+            if key not in seen:
+                break
+            mutate(child, pset, st.max_height)
+            del child.fitness.values
+            key = fit.semantic_key(child)
+        seen.add(key)
+    return offspring
 
 
 def _clone(ind: MultiTree) -> MultiTree:

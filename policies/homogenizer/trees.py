@@ -141,14 +141,17 @@ def mutate_kappa(ind: MultiTree, pset: gp.PrimitiveSet, max_height: int) -> tupl
 
 
 def mutate(ind: MultiTree, pset: gp.PrimitiveSet, max_height: int) -> tuple[MultiTree]:
-    """One of DEAP's mutations (uniform subtree, node replacement, shrink, insert) on one slot,
-    or now and then the amplitude move :func:`mutate_kappa` on all of them."""
+    """On one slot: a fresh small tree, or one of DEAP's mutations (uniform subtree, node
+    replacement, shrink, insert); now and then the amplitude move :func:`mutate_kappa` on all."""
     if random.random() < KAPPA_MOVE_PROB:
         return mutate_kappa(ind, pset, max_height)
     i = random.randrange(len(ind))
     tree = gp.PrimitiveTree(ind[i])
     roll = random.random()
-    if roll < 0.4:
+    if roll < 0.2:
+        # reset the slot: a fresh small tree (a bloated tree rarely mutates at its root)
+        tree = gp.PrimitiveTree(gp.genHalfAndHalf(pset, min_=0, max_=2))
+    elif roll < 0.45:
         expr: Callable[..., Any] = partial(gp.genFull, min_=0, max_=2)
         (tree,) = gp.mutUniform(tree, expr=expr, pset=pset)
     elif roll < 0.7:
