@@ -148,7 +148,7 @@ class AdaptivePendulumConfig:
     probe_nd: float = 3.0
     """Amplitude of a zero-mean square-wave probe added to the normalized torque before the
     saturation (persistent excitation, see the module docstring); 0 disables it."""
-    probe_half_period: int = 2
+    probe_half_period: int = 3
     """Control periods per half-wave of the probe (its period scales with sqrt(l/g) too)."""
     theta0_rad: float = math.pi
     """Initial angle (theta = 0 is upright; pi hangs down)."""
@@ -169,6 +169,12 @@ class AdaptivePendulumConfig:
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
         if not 0.0 < self.forgetting <= 1.0:
             raise ValueError(f"forgetting must be in (0, 1], got {self.forgetting!r}")
+        if not 0.0 <= self.probe_nd < self.action_limit_nd:
+            raise ValueError(
+                f"probe_nd must be in [0, action_limit_nd), got {self.probe_nd!r}"
+            )
+        if self.probe_half_period < 1:
+            raise ValueError(f"probe_half_period must be >= 1, got {self.probe_half_period!r}")
         for name in ("l_bounds_m", "m_bounds_kg"):
             lo, hi = getattr(self, name)
             if not 0.0 < lo < hi:
@@ -199,6 +205,8 @@ class AdaptiveRun:
     n_control_updates: int
     n_invalid_estimates: int
     """RLS samples whose coefficients gave no positive (l, m) (the previous estimate was kept)."""
+    n_invalid_actions: int
+    """Policy outputs that were not finite (replaced by zero torque, the safe action)."""
 
 
 def parameters_from_coefficients(c: Array, g_m_s2: float = G_M_S2) -> tuple[float, float] | None:
@@ -244,8 +252,8 @@ def run_adaptive_pendulum(
 ) -> AdaptiveRun:
     """Simulate the adaptive homogeneous pendulum in closed loop (see the module docstring).
 
-    A policy output that is not finite is counted as invalid and replaced by zero torque
-    (the safe action) rather than crashing the loop.
+    A policy output that is not finite is counted (``n_invalid_actions``) and replaced by
+    zero torque (the safe action) rather than crashing the loop.
     """
     cfg = config
     g = cfg.g_m_s2
@@ -260,7 +268,7 @@ def run_adaptive_pendulum(
     l_hat, m_hat = cfg.l0_m, cfg.m0_kg
     u = 0.0
     t_next_ctrl = 0.0
-    n_ctrl = n_invalid = 0
+    n_ctrl = n_invalid = n_bad_actions = 0
     params: PendulumParams | None = None
     prev_meas: tuple[float, float] | None = None
     filt = _CascadeLowPass(3, dt, cfg.regressor_filter_s)
@@ -292,7 +300,7 @@ def run_adaptive_pendulum(
             z = hom.state_to_nd(np.array([float(wrap_angle(th_m)), w_m]))
             u_nd = _as_action(policy(z))
             if not math.isfinite(u_nd):
-                n_invalid += 1
+                n_bad_actions += 1
                 u_nd = 0.0
             # the probe keeps its full swing under saturation: the policy gets the headroom
             room = cfg.action_limit_nd - cfg.probe_nd
@@ -321,6 +329,7 @@ def run_adaptive_pendulum(
         m_hat_kg=out["mh"],
         n_control_updates=n_ctrl,
         n_invalid_estimates=n_invalid,
+        n_invalid_actions=n_bad_actions,
     )
 
 

@@ -71,8 +71,14 @@ def _load_nominal_policy(name: str) -> tuple[Any, float, float]:
             "the adaptive experiment needs the homogeneous pendulum policy"
         )
 
+    from policies.envs.pendulum import pendulum_observation
+
+    names = tuple(man.observation)
+    pendulum_observation(np.zeros((1, 2)), names)  # unknown names fail here, with their name
+
     def pi_n(z: np.ndarray) -> float:
-        return float(pol.act(z)[0])
+        # z = [theta, sqrt(l/g) theta'] is already normalized: zeta = 1 maps it to itself
+        return float(pol.act(pendulum_observation(z[None, :], names)[0])[0])
 
     return pi_n, float(man.dt_tau), float(man.action_limit_nd)
 
@@ -152,6 +158,7 @@ def _run_pendulum(args: argparse.Namespace, console: Console) -> int:
         "peak_torque_nm": summary.peak_torque_nm,
         "n_control_updates": result.n_control_updates,
         "n_invalid_estimates": result.n_invalid_estimates,
+        "n_invalid_actions": result.n_invalid_actions,
         "targets_met": meets,
     }
     _write_json(args.json, doc, console)

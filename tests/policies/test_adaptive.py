@@ -130,7 +130,7 @@ def test_zero_excitation_keeps_estimates_bounded(dead_zone):
 def test_a_non_finite_policy_output_is_counted_and_safe():
     cfg = AdaptivePendulumConfig(duration_s=0.5, probe_nd=0.0)
     run = run_adaptive_pendulum(lambda z: float("nan"), cfg, np.random.default_rng(0))
-    assert run.n_invalid_estimates == run.n_control_updates > 0
+    assert run.n_invalid_actions == run.n_control_updates > 0
     np.testing.assert_array_equal(run.torque_nm, 0.0)
 
 
@@ -148,6 +148,8 @@ def test_a_policy_returning_several_actions_is_a_clear_error():
         ("sensor_rate_hz", -1.0, "sensor_rate_hz"),
         ("l0_m", float("nan"), "l0_m"),
         ("l_bounds_m", (5.0, 1.0), "l_bounds_m"),
+        ("probe_nd", 30.0, "probe_nd"),
+        ("probe_half_period", 0, "probe_half_period"),
     ],
 )
 def test_bad_config_is_a_clear_error(field, value, match):
