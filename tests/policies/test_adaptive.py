@@ -189,3 +189,45 @@ def test_command_tables_json_and_figure(tmp_path, monkeypatch, capsys):
     assert png.stat().st_size > 10_000
     assert code == 1  # 6 s is too short to swing up: the targets are honestly not met
     assert doc["swing_up_success"] is False
+
+
+def _artifact(tmp_path, homogeneous: bool, observation: tuple[str, ...]):
+    """A random-weight pendulum artifact written by the runtime's own writer (no torch)."""
+    from policies.artifacts import SCHEMA_VERSION, PolicyManifest, save_artifact
+
+    rng = np.random.default_rng(0)
+    n_obs = len(observation)
+    layers = {"w0": rng.normal(0, 0.3, (n_obs, 8)), "b0": np.zeros(8),
+              "w1": rng.normal(0, 0.3, (8, 6)), "b1": np.zeros(6),
+              "w2": rng.normal(0, 0.3, (6, 1)), "b2": np.zeros(1)}
+    man = PolicyManifest(
+        schema_version=SCHEMA_VERSION, name="random", system="pendulum", action_form="torque",
+        homogeneous=homogeneous, observation=observation, action_limit_nd=30.0, dt_tau=0.05,
+        sample_period_s=None if homogeneous else 0.05, nominal={"mass_kg": 1.0},
+        validity={"mass_kg": (0.1, 10.0)}, task={},
+        network={"hidden": [8, 6], "activation": "relu", "output": "tanh",
+                 "weights": "actor.npz"},
+        training={"seed": 0}, final_evaluation={})
+    return save_artifact(tmp_path / "art", man, layers)
+
+
+@pytest.mark.parametrize("observation", [("theta", "theta_rate_nd"),
+                                         ("cos_theta", "sin_theta", "theta_rate_nd")])
+def test_command_flies_a_runtime_artifact(tmp_path, capsys, observation):
+    from policies.cli import main
+
+    art = _artifact(tmp_path, True, observation)
+    out = tmp_path / "r.json"
+    code = main(["rls", "pendulum", "--policy", str(art), "--duration", "1", "--json", str(out)])
+    assert code == 1  # random weights do not swing up; the command runs and says so
+    doc = json.loads(out.read_text())
+    assert doc["policy"] == str(art) and doc["n_control_updates"] > 20
+    assert doc["n_invalid_actions"] == 0
+
+
+def test_command_rejects_a_physical_baseline(tmp_path, capsys):
+    from policies.cli import main
+
+    art = _artifact(tmp_path, False, ("theta", "theta_rate_rad_s"))
+    assert main(["rls", "pendulum", "--policy", str(art)]) == 2
+    assert "homogeneous" in capsys.readouterr().out
