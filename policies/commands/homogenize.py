@@ -38,14 +38,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--factors", type=float, nargs="+", metavar="F",
                         help="variation factors applied to each group (default: the problem's, 0.4 2.5)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
-    parser.add_argument("--population", type=int, default=100, help="GP population (default 100)")
-    parser.add_argument("--generations", type=int, default=60, help="generation limit (default 60)")
-    parser.add_argument("--patience", type=int, default=15,
-                        help="stop after this many generations without improvement (default 15)")
-    parser.add_argument("--target-cost", type=float, default=1e-4,
-                        help="stop when the best mean cost is below this (default 1e-4)")
-    parser.add_argument("--time-budget-s", type=float, default=300.0,
-                        help="wall-clock budget of all searches together (default 300)")
+    from policies.homogenizer.settings import SearchSettings
+
+    d = SearchSettings()
+    parser.add_argument("--population", type=int, default=d.population,
+                        help=f"GP population (default {d.population})")
+    parser.add_argument("--generations", type=int, default=d.max_generations,
+                        help=f"generation limit, restarts included (default {d.max_generations})")
+    parser.add_argument("--patience", type=int, default=d.patience,
+                        help="generations without improvement before a restart or the stop "
+                        f"(default {d.patience})")
+    parser.add_argument("--restarts", type=int, default=d.restarts,
+                        help=f"fresh populations tried after stagnation (default {d.restarts})")
+    parser.add_argument("--target-cost", type=float, default=d.target_cost,
+                        help=f"stop when the best mean cost is below this (default {d.target_cost:g})")
+    parser.add_argument("--time-budget-s", type=float, default=d.time_budget_s,
+                        help=f"wall-clock budget of all searches together (default {d.time_budget_s:g})")
     parser.add_argument("--joint", action="store_true",
                         help="one search over every varied parameter at once instead of one per group")
     parser.add_argument("--tolerance", type=float, default=1e-6,
@@ -65,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
         groups = [g.split(",") for g in args.vary] if args.vary else None
         settings = SearchSettings(
             population=args.population, max_generations=args.generations, patience=args.patience,
-            target_cost=args.target_cost, time_budget_s=args.time_budget_s,
+            restarts=args.restarts, target_cost=args.target_cost, time_budget_s=args.time_budget_s,
         )
         if not args.tolerance > 0.0:
             raise ValueError(f"--tolerance must be positive, got {args.tolerance}")

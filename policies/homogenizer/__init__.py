@@ -14,23 +14,30 @@ from closed-loop simulations of a black-box model alone.
 * :mod:`.pipeline`: search, read, verify.
 """
 
-from policies.homogenizer.cost import CostSettings, HomogeneityCost
-from policies.homogenizer.loader import load_problem
-from policies.homogenizer.pipeline import HomogenizeReport, homogenize
-from policies.homogenizer.problem import Case, HomogenizationProblem, make_cases
-from policies.homogenizer.search import SearchResult, SearchSettings, Termination, search
+from __future__ import annotations
 
-__all__ = [
-    "Case",
-    "CostSettings",
-    "HomogeneityCost",
-    "HomogenizationProblem",
-    "HomogenizeReport",
-    "SearchResult",
-    "SearchSettings",
-    "Termination",
-    "homogenize",
-    "load_problem",
-    "make_cases",
-    "search",
-]
+import importlib
+from typing import Any
+
+# Exports load on first use (PEP 562), so ``policies --help`` does not import DEAP or sympy.
+_EXPORTS: dict[str, str] = {
+    "Case": "problem",
+    "CostSettings": "cost",
+    "HomogeneityCost": "cost",
+    "HomogenizationProblem": "problem",
+    "HomogenizeReport": "pipeline",
+    "SearchResult": "search",
+    "SearchSettings": "settings",
+    "Termination": "search",
+    "homogenize": "pipeline",
+    "load_problem": "loader",
+    "make_cases": "problem",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)

@@ -25,7 +25,8 @@ import sympy as sp
 
 from policies.homogenizer.cost import CostSettings, HomogeneityCost
 from policies.homogenizer.problem import Array, Case, HomogenizationProblem, make_cases
-from policies.homogenizer.search import Generation, SearchResult, SearchSettings, search
+from policies.homogenizer.search import Generation, SearchResult, search
+from policies.homogenizer.settings import SearchSettings
 from policies.homogenizer.symbolic import (
     combine,
     compare,

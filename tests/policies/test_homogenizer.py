@@ -21,9 +21,9 @@ from policies.homogenizer import (
     homogenize,
     load_problem,
     make_cases,
-    search,
 )
 from policies.homogenizer.builtin import driver_load_problem, pendulum_problem
+from policies.homogenizer.search import search
 from policies.homogenizer.symbolic import (
     normalized,
     parse_reference,
