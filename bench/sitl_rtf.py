@@ -60,7 +60,6 @@ async def main(mav_port: int, natnet_port: int, frames: int) -> None:
             done.set()
 
     peer = await LockstepPeer.open(("127.0.0.1", natnet_port), client, answer)
-    client.position_target(0, (0.0, 0.0, 0.0))
     async with asyncio.timeout(600):
         await done.wait()
     peer.close()
@@ -93,7 +92,7 @@ async def vehicle_free_run(seconds: float, mocap: bool = True) -> float:
     options = VehicleOptions(
         mavlink=MavlinkConfig(bind_port=0, target_port=None),
         mocap=MocapLinkConfig(enabled=mocap, command_port=0, data_port_target=None),
-        clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.01),
+        clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.01, lockstep_first_timeout_s=None),
     )
     async with MockVehicle.start(options) as v:
         assert await v.wait_until(lambda v: v.frame >= 10, 5.0)

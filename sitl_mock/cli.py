@@ -70,8 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--speed", type=float, default=1.0, help="real-time clock: simulation seconds per wall second")
     g.add_argument("--lockstep-timeout", type=float, default=0.5,
                    help="lockstep: wall seconds to wait for a frame's setpoint before free-running")
-    g.add_argument("--lockstep-wait-peer", type=float, default=None,
-                   help="lockstep: wall seconds to wait before frame 1 for the peer's first setpoint")
+    g.add_argument("--lockstep-wait-peer", type=float, default=10.0,
+                   help="lockstep: wall seconds to wait before frame 1 for a NatNet client (default 10; 0: none)")
     g.add_argument("--free-run-max-rtf", type=float, default=None, help="lockstep: cap on the free-running speed")
     g.add_argument("--duration", type=float, default=None, help="stop after this much simulation time [s]")
     g = ap.add_argument_group("faults (steady; timed faults come from the vehicle file)")
@@ -98,7 +98,7 @@ def options_from_args(args: argparse.Namespace) -> VehicleOptions:
         mode=ClockMode(args.clock),
         speed_factor=args.speed,
         lockstep_timeout_s=args.lockstep_timeout,
-        lockstep_first_timeout_s=args.lockstep_wait_peer,
+        lockstep_first_timeout_s=args.lockstep_wait_peer or None,
         free_run_max_rtf=args.free_run_max_rtf,
     )
     return VehicleOptions(

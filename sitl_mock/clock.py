@@ -16,10 +16,10 @@ with a seed. What differs is what paces the frames:
   come back, so offboard-loss failsafes still fire quickly in simulation time.
   ``free_run_max_rtf`` optionally caps the free-running speed. A frame that
   never reached the peer (lost by the emitter, mocap dropped, no client yet)
-  is not waited for. Before frame 1
-  the vehicle may wait (``lockstep_first_timeout_s``) for a peer to appear:
-  the peer's first setpoint (its hello) starts the simulation, so a run that
-  starts with its peer repeats exactly.
+  is not waited for. Before frame 1 the vehicle waits (at most
+  ``lockstep_first_timeout_s``; None: not at all) for its peer: a NatNet client
+  connecting (or, with mocap off, a first setpoint), so a run repeats exactly
+  from its first frame.
 * ``STEPPED``: the caller advances the simulation (``MockVehicle.step``); used by
   tests and the physics-only benchmark.
 """
@@ -48,7 +48,7 @@ class ClockConfig:
     mode: ClockMode = ClockMode.REALTIME
     speed_factor: float = 1.0
     lockstep_timeout_s: float = 0.5
-    lockstep_first_timeout_s: float | None = None
+    lockstep_first_timeout_s: float | None = 10.0
     free_run_max_rtf: float | None = None
     max_lag_s: float = 0.25
 
@@ -130,14 +130,22 @@ class Pacer:
         else:
             await asyncio.sleep(0)
 
-    async def wait_first_peer(self) -> None:
-        """LOCKSTEP with ``lockstep_first_timeout_s``: wait (bounded) for a first setpoint."""
+    async def wait_first_peer(self, is_peer_ready: Callable[[], bool] | None = None) -> None:
+        """LOCKSTEP: before frame 1, wait (at most ``lockstep_first_timeout_s``) for the peer.
+
+        The peer is ready when ``is_peer_ready()`` holds (a NatNet client has
+        connected) or, without a predicate, when its first setpoint arrives.
+        """
         bound_s = self.cfg.lockstep_first_timeout_s
         if self.cfg.mode != ClockMode.LOCKSTEP or bound_s is None:
             return
         try:
             async with asyncio.timeout(bound_s):
-                await self._answer.wait()
+                if is_peer_ready is None:
+                    await self._answer.wait()
+                else:
+                    while not is_peer_ready():
+                        await asyncio.sleep(0.002)
         except TimeoutError:
             self.timeouts += 1
             self.is_free_running = True

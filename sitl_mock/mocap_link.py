@@ -77,6 +77,11 @@ class MocapOutput:
         return self._server.data_address
 
     @property
+    def has_client(self) -> bool:
+        """True once a NatNet client has sent NAT_CONNECT."""
+        return self._server is not None and bool(self._server.clients)
+
+    @property
     def is_enabled(self) -> bool:
         """True when a NatNet server runs."""
         return self._server is not None

@@ -365,7 +365,7 @@ class MockVehicle:
         pacer = self._pacer
         stepped = self.options.clock.mode == ClockMode.STEPPED
         self.server.send_telemetry(0.0)
-        await pacer.wait_first_peer()
+        await pacer.wait_first_peer((lambda: self._mocap.has_client) if self._mocap.is_enabled else None)
         while not self._stop.is_set():
             if stepped:
                 if self._step_budget <= 0:

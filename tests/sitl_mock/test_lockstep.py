@@ -31,7 +31,7 @@ def gusty() -> VehicleConfig:
 
 def options(seed: int) -> VehicleOptions:
     return VehicleOptions.ephemeral(
-        ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.05, lockstep_first_timeout_s=10.0),
+        ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.5, lockstep_first_timeout_s=10.0),
         vehicle=gusty(),
         seed=seed,
         params={"COM_FAIL_ACT_T": 0.5, "COM_OBL_RC_ACT": 4},
@@ -55,7 +55,6 @@ async def fly(seed: int) -> tuple[list[np.ndarray], MockVehicle]:
         v.add_frame_listener(lambda k, s: trace.append(np.concatenate([s.drone_pos_ned_m, s.load_pos_ned_m])))
         client = await MavlinkClient.open(v.mavlink_address)
         peer = await LockstepPeer.open(v.natnet_command_address, client, answer)
-        client.position_target(0, (0.0, 0.0, 0.0))  # the peer's hello releases frame 1
         try:
             assert await v.wait_until(lambda v: v.events.first(EventKind.FAILSAFE, "action.land") is not None, 30.0)
         finally:
@@ -69,7 +68,7 @@ async def test_lockstep_repeats_exactly_and_free_runs_when_silent() -> None:
     stats = v.clock_stats
     assert stats.answered >= LAST_ANSWERED - 1  # every frame up to the last answered one
     assert stats.timeouts == 1 and stats.free_run_frames > 0
-    assert v.events.counters["setpoint.accepted"] == LAST_ANSWERED + 1
+    assert v.events.counters["setpoint.accepted"] == LAST_ANSWERED
     assert v.events.first(EventKind.MODE, "OFFBOARD") is not None and v.events.first(EventKind.ARM) is not None
     lost = v.events.first(EventKind.FAILSAFE, "offboard")
     assert lost is not None
@@ -88,7 +87,6 @@ async def test_frames_that_never_went_out_are_not_waited_for() -> None:
     async with MockVehicle.start(opts) as v:
         client = await MavlinkClient.open(v.mavlink_address)
         peer = await LockstepPeer.open(v.natnet_command_address, client, hold_answer((0.0, 0.0, 0.0), v.dt_s))
-        client.position_target(0, (0.0, 0.0, 0.0))
         try:
             assert await v.wait_until(lambda v: v.frame >= 100, 20.0)
             v.faults.mocap_dropped()

@@ -28,7 +28,7 @@ def test_process_runs_and_reports(tmp_path: pytest.TempPathFactory) -> None:
     out_json = tmp_path / "summary.json"  # type: ignore[operator]
     proc = subprocess.run(
         [*CMD, "--mavlink-port", "0", "--mavlink-target", "none", "--natnet-command-port", "0",
-         "--natnet-data-port", "none", "--clock", "lockstep", "--lockstep-timeout", "0.01",
+         "--natnet-data-port", "none", "--clock", "lockstep", "--lockstep-timeout", "0.01", "--lockstep-wait-peer", "0",
          "--duration", "2.0", "--param", "COM_OF_LOSS_T=0.5", "--json", str(out_json)],
         capture_output=True, text=True, timeout=50, check=False,
     )
