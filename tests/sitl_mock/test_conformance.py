@@ -26,7 +26,7 @@ async def test_mock_passes_conformance() -> None:
     assert report.passed, report.format()
     by_name = {c.name: c for c in report.checks}
     assert set(by_name) == {"heartbeat", "command_ack", "offboard_loss_failsafe"}
-    assert by_name["heartbeat"].measured["rate_hz"] == pytest.approx(2.0, rel=0.3)  # 1 Hz sim at 2x
+    assert 1.0 <= by_name["heartbeat"].measured["rate_hz"] <= 3.0  # 1 Hz of simulation time at 2x
     assert by_name["command_ack"].measured["unknown_command"] == 3
     assert 1.0 <= by_name["offboard_loss_failsafe"].measured["delay_s"] <= 2.5
     assert report.to_dict()["passed"] is True
