@@ -15,11 +15,17 @@ frame (``None`` when the load was not tracked in that frame):
   direction ``n`` (unit, attachment to load) the 3-D model of
   :mod:`policies.models` reads ``n'' = -(I - n n^T)(a - g e_z)/l - |n'|^2 n``,
   linear in ``1/l`` given ``n, n', n''`` and the attachment's acceleration
-  ``a``; those come from a local polynomial fit over a short window of frames
-  (a Savitzky-Golay differentiator on the actual timestamps, so dropouts and
-  jitter are handled), and an RLS with forgetting (:mod:`policies.rls`) fits
-  ``1/l``. In the plane this is equation ``eq:qq2``,
+  ``a``; those come from a quartic least-squares fit over a window of frames
+  of a fifth of the current swing period (a Savitzky-Golay differentiator on
+  the actual timestamps, so dropouts and jitter are handled; a quartic keeps
+  the fit's bias on ``n''`` to order ``(omega h)^4``), with ghost markers
+  rejected by distance and by fit residual; an RLS with forgetting
+  (:mod:`policies.rls`) fits ``1/l`` on the vector equation projected on its
+  regressor. Below ``min_excitation_m_s2`` (hanging still) nothing is updated
+  and the estimate is held. In the plane this is equation ``eq:qq2``,
   ``theta'' = (cos theta x'' - g sin theta)/l`` (:func:`planar_swing_regression`).
+  An acceleration measured by the autopilot may be passed instead of the
+  differentiated one.
 
 Both estimators validate shapes (``ValueError``) and count, rather than raise
 on, non-finite or implausible frames (a sensor path must not crash the loop).
