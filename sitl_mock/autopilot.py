@@ -172,6 +172,14 @@ class Autopilot:
         """True when external vision arrives fast enough to be a position source."""
         return self.vision.age_s(now_s) < VISION_MAX_AGE_S and self.vision.rate_hz(now_s) >= VISION_MIN_RATE_HZ
 
+    def preflight_problem(self, now_s: float) -> str | None:
+        """What fails the pre-arm checks (SYS_STATUS' PREARM_CHECK health), or None."""
+        if self.is_terminated:
+            return "flight terminated"
+        if not self._position_source_ok(now_s):
+            return "no external vision"
+        return None
+
     def _position_source_ok(self, now_s: float) -> bool:
         if self.params.get_int("SYS_HAS_GPS") == 1:
             return True
@@ -225,8 +233,9 @@ class Autopilot:
                 return self._deny(now_s, "arm", f"Arming denied: not in {self.mode.name}")
             if self.mode == Mode.OFFBOARD and not self._stream_alive(now_s):
                 return self._deny(now_s, "arm", "Arming denied: no offboard setpoints")
-            if not self._position_source_ok(now_s):
-                return self._deny(now_s, "arm", "Arming denied: no external vision")
+            problem = self.preflight_problem(now_s)
+            if problem is not None:
+                return self._deny(now_s, "arm", f"Arming denied: {problem}")
         self.is_armed = True
         self._has_flown = False
         self._landed_since_s = None

@@ -327,7 +327,7 @@ class MockVehicle:
             landed_state=ap.landed_state(s),
             has_gps=self.params.get_int("SYS_HAS_GPS") == 1,
             has_vision=ap.vision_ok(now),
-            is_armable=not ap.is_terminated,
+            is_armable=ap.preflight_problem(now) is None,
             home_ned_m=telemetry.as_tuple3(ap.home_ned_m),
         )
 

@@ -292,3 +292,11 @@ async def test_messages_for_other_systems_are_ignored(vehicle: MockVehicle, clie
     with pytest.raises(TimeoutError):
         await client.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, [0], timeout_s=0.1, retries=1)
     assert vehicle.events.counters["rx.not_for_me"] == 1
+
+
+@pytest.mark.parametrize("vehicle_params", [{"SYS_HAS_GPS": 0}])
+async def test_prearm_health_reflects_missing_vision(vehicle: MockVehicle, client: MavlinkClient) -> None:
+    await vehicle.run_for(1.0)
+    status = client.latest["SYS_STATUS"]
+    assert not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    assert not status.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_SENSOR_GPS
