@@ -8,10 +8,14 @@ telemetry streams, then the clock (real time, lockstep with the companion, or
 stepped by the caller; see :mod:`sitl_mock.clock`). Everything random draws
 from generators spawned from one seed, so a lockstep run repeats exactly::
 
-    async with MockVehicle.start(VehicleOptions(mavlink=MavlinkConfig(bind_port=0))) as v:
-        host, port = v.mavlink_address
+    options = VehicleOptions.ephemeral(ClockConfig(mode=ClockMode.LOCKSTEP), seed=7)
+    async with MockVehicle.start(options) as v:
+        mavlink_host_port = v.mavlink_address        # the companion talks MAVLink here
+        natnet_host_port = v.natnet_command_address  # ... and sends NAT_CONNECT here
         ...
+        v.faults.link_down()                         # run-time faults
         assert v.events.first(EventKind.FAILSAFE, "offboard") is not None
+        load_pos_ned_m = v.ground_truth.load_pos_ned_m
 """
 
 from __future__ import annotations
