@@ -18,12 +18,13 @@ import contextlib
 import json
 import signal
 import sys
+import time
 from typing import Any
 
 from sitl_mock.clock import ClockConfig, ClockMode
 from sitl_mock.events import EventKind
 from sitl_mock.faults import LinkFaults
-from sitl_mock.mavlink_io import MavlinkConfig
+from sitl_mock.mavlink_io import MavlinkConfig, signing_timestamp_now
 from sitl_mock.mocap_link import MocapLinkConfig
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig, VehicleConfigError
@@ -36,6 +37,16 @@ def _port_or_none(text: str) -> int | None:
     if not 0 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"port {port} outside 0..65535")
     return port
+
+
+def _key(text: str) -> bytes:
+    try:
+        key = bytes.fromhex(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError("the signing key must be hexadecimal") from exc
+    if len(key) != 32:
+        raise argparse.ArgumentTypeError(f"the signing key must be 32 bytes (64 hex digits), got {len(key)}")
+    return key
 
 
 def _param(text: str) -> tuple[str, float]:
@@ -58,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--mavlink-port", type=int, default=14580, help="UDP port the vehicle binds (0: ephemeral)")
     g.add_argument("--mavlink-target", type=_port_or_none, default=14540,
                    help="UDP port the vehicle sends to ('none': only whoever sends to it); default 14540")
+    g.add_argument("--signing-key", type=_key, default=None, metavar="HEX",
+                   help="MAVLink 2 signing key (64 hex digits): sign everything, refuse unsigned frames")
+    g.add_argument("--accept-unsigned", action="store_true", help="with --signing-key: still accept unsigned frames")
     g.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                    help="PX4 parameter override (repeatable), e.g. COM_OBL_RC_ACT=4")
     g = ap.add_argument_group("motion capture (NatNet)")
@@ -103,7 +117,14 @@ def options_from_args(args: argparse.Namespace) -> VehicleOptions:
     )
     return VehicleOptions(
         vehicle=vehicle,
-        mavlink=MavlinkConfig(host=args.host, bind_port=args.mavlink_port, target_port=args.mavlink_target),
+        mavlink=MavlinkConfig(
+            host=args.host,
+            bind_port=args.mavlink_port,
+            target_port=args.mavlink_target,
+            signing_key=args.signing_key,
+            accept_unsigned=args.accept_unsigned,
+            signing_timestamp=signing_timestamp_now(time.time()),
+        ),
         mocap=MocapLinkConfig(
             enabled=not args.no_mocap,
             host=args.host,

@@ -79,9 +79,18 @@ class MavlinkClient:
         port: int = 0,
         system_id: int = 255,
         component_id: int = 190,
+        signing_key: bytes | None = None,
+        signing_timestamp: int = 0,
     ) -> MavlinkClient:
-        """Bind ``host:port`` (0: ephemeral); with ``vehicle`` given, talk to it first."""
+        """Bind ``host:port`` (0: ephemeral); with ``vehicle`` given, talk to it first.
+
+        With ``signing_key`` every frame sent is signed (MAVLink 2 signing, link 0).
+        """
         client = cls(vehicle, system_id, component_id)
+        if signing_key is not None:
+            client.mav.signing.secret_key = signing_key
+            client.mav.signing.sign_outgoing = True
+            client.mav.signing.timestamp = signing_timestamp
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.setblocking(False)
         try:

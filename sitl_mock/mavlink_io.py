@@ -10,6 +10,9 @@ inside :class:`asyncio.DatagramProtocol` callbacks: nothing blocks. Garbage
 bytes, bad CRCs and undecodable frames are counted and dropped, never raised.
 The link's faults (down, loss, corruption, delay on the simulation clock) are
 applied in both directions by a :class:`~sitl_mock.faults.LinkFaultInjector`.
+With a signing key the vehicle signs what it sends (MAVLink 2 signing, link 0)
+and refuses unsigned or wrongly signed frames (counted as ``rx.bad_signature``)
+unless ``accept_unsigned``.
 """
 
 from __future__ import annotations
@@ -48,6 +51,27 @@ class MavlinkConfig:
     target_port: int | None = 14540
     system_id: int = 1
     component_id: int = 1
+    signing_key: bytes | None = None
+    accept_unsigned: bool = False
+    signing_timestamp: int = 0
+
+    def __post_init__(self) -> None:
+        if self.signing_key is not None and len(self.signing_key) != 32:
+            raise ValueError(f"signing_key must be 32 bytes, got {len(self.signing_key)}")
+
+
+def signing_timestamp_now(unix_time_s: float) -> int:
+    """A MAVLink 2 signing timestamp (10 us units since 2015-01-01) for a wall-clock time."""
+    return max(0, int((unix_time_s - 1_420_070_400) * 100_000))
+
+
+def setup_signing(mav: mavlink.MAVLink, key: bytes, timestamp: int, accept_unsigned: bool) -> None:
+    """Sign outgoing frames with ``key``; accept unsigned incoming ones only if ``accept_unsigned``."""
+    mav.signing.secret_key = key
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = 0
+    mav.signing.timestamp = timestamp
+    mav.signing.allow_unsigned_callback = (lambda _mav, _msg_id: True) if accept_unsigned else None
 
 
 class MavlinkEndpoint(asyncio.DatagramProtocol):
@@ -73,6 +97,8 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         self._now_s = now_s
         self._transport: asyncio.DatagramTransport | None = None
         self.mav = mavlink.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
+        if cfg.signing_key is not None:
+            setup_signing(self.mav, cfg.signing_key, cfg.signing_timestamp, cfg.accept_unsigned)
         self._parsers: dict[Address, mavlink.MAVLink] = {}
         self.target: Address | None = (cfg.host, cfg.target_port) if cfg.target_port else None
         self.last_peer: Address | None = None
@@ -127,6 +153,8 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
                 self._parsers.pop(next(iter(self._parsers)))
             parser = mavlink.MAVLink(None)
             parser.robust_parsing = True
+            if self.cfg.signing_key is not None:
+                setup_signing(parser, self.cfg.signing_key, 0, self.cfg.accept_unsigned)
             self._parsers[addr] = parser
         return parser
 
@@ -146,7 +174,10 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         good = False
         for msg in msgs:
             if msg.get_type() in ("BAD_DATA", "UNKNOWN") or msg.get_msgId() < 0:
-                self._log.count("rx.garbage")
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self._log.count("rx.bad_signature")  # unsigned or wrongly signed: refused
+                else:
+                    self._log.count("rx.garbage")
                 continue
             if msg.get_srcSystem() == self.cfg.system_id and msg.get_srcComponent() == self.cfg.component_id:
                 self._log.count("rx.own_echo")

@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.events import EventKind
 from sitl_mock.mavlink_client import MavlinkClient, decode_param
+from sitl_mock.mavlink_io import MavlinkConfig
 from sitl_mock.params import PARAM_SPECS
 from sitl_mock.vehicle import MockVehicle
 
@@ -300,3 +301,21 @@ async def test_prearm_health_reflects_missing_vision(vehicle: MockVehicle, clien
     status = client.latest["SYS_STATUS"]
     assert not status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
     assert not status.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_SENSOR_GPS
+
+
+async def test_signing_required(fly: Any) -> None:
+    key = bytes(range(32))
+    options = fly.options(mavlink=MavlinkConfig(bind_port=0, target_port=None, signing_key=key))
+    async with MockVehicle.start(options) as v:
+        unsigned = await MavlinkClient.open(v.mavlink_address)
+        signed = await MavlinkClient.open(v.mavlink_address, signing_key=key, signing_timestamp=1000)
+        try:
+            with pytest.raises(TimeoutError):
+                await unsigned.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, [0], timeout_s=0.1, retries=1)
+            assert v.events.counters["rx.bad_signature"] == 1
+            ack = await signed.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, [0])
+            assert ack.result == 0
+            assert ack.get_msgbuf()[2] & mavlink.MAVLINK_IFLAG_SIGNED  # the vehicle signs its frames
+        finally:
+            unsigned.close()
+            signed.close()
