@@ -10,7 +10,7 @@ File layout (little-endian)::
 The schema (column names) is fixed when the file opens. :meth:`FrameLogWriter.write`
 runs on the event loop and only puts a tuple on a bounded queue (a full queue drops the
 row and counts it); a writer thread turns the rows into one block at least every
-``block_period_s`` (50 ms by default) and hands it to the kernel, so a SIGKILL loses at
+``block_period_s`` (20 ms by default) and hands it to the kernel, so a SIGKILL loses at
 most the rows of the last ~100 ms. :func:`read_framelog` returns every complete block
 as numpy columns and stops quietly at a torn or corrupt tail.
 """
@@ -66,7 +66,7 @@ class FrameLogWriter:
         columns: Sequence[str],
         *,
         meta: Mapping[str, Any] | None = None,
-        block_period_s: float = 0.05,
+        block_period_s: float = 0.02,
         max_block_rows: int = 1024,
         queue_rows: int = 8192,
     ) -> None:

@@ -5,7 +5,7 @@ timestamp followed by one raw MAVLink frame. pymavlink's own ``setup_logfile`` r
 nothing on UDP links, so the link calls :meth:`TlogWriter.write` from its send and
 receive paths (it satisfies :class:`companion.link.transport.FrameSink`). ``write``
 only appends to an in-memory buffer under a lock (no file I/O on the event loop); a
-writer thread hands the buffer to the kernel every ``flush_period_s`` (default 50 ms),
+writer thread hands the buffer to the kernel every ``flush_period_s`` (default 20 ms),
 so a SIGKILL loses at most that much. A full buffer drops frames and counts them.
 """
 
@@ -33,7 +33,7 @@ class TlogWriter:
     """Thread-backed ``.tlog`` writer; ``write`` never blocks on I/O."""
 
     def __init__(
-        self, path: Path | str, flush_period_s: float = 0.05, max_buffer_bytes: int = 8 << 20
+        self, path: Path | str, flush_period_s: float = 0.02, max_buffer_bytes: int = 8 << 20
     ) -> None:
         if not 0.0 < flush_period_s <= 0.1:
             raise ValueError(f"tlog flush period must be in (0, 0.1] s, got {flush_period_s!r}")

@@ -157,45 +157,56 @@ CHILD = textwrap.dedent(
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=191)
     for i in range(100_000):
         now = time.time()
+        os.write(1, repr(now).encode() + b"\\n")  # announced before it is logged
         frames.write({"time_s": now, "i": float(i)})
         tlog.write(int(now * 1e6), mav.heartbeat_encode(18, 8, 0, i, 4).pack(mav))
         mav.seq = (mav.seq + 1) % 256
-        os.write(1, repr(now).encode() + b"\\n")
         time.sleep(0.004)
     """
 )
 
 
 def test_sigkill_loses_at_most_100_ms(tmp_path: Path) -> None:
+    """Every row the child produced more than 100 ms before SIGKILL is in both logs.
+
+    The child announces each row's time on stdout before logging it; after the kill the
+    first row missing from a log must be younger than 100 ms at the moment of the kill.
+    """
     env = dict(os.environ, PYTHONPATH=str(REPO))
     child = subprocess.Popen(
         [sys.executable, "-c", CHILD, str(tmp_path)], stdout=subprocess.PIPE, env=env, cwd=REPO
     )
+    announced: list[float] = []
     try:
         assert child.stdout is not None
-        lines = 0
-        last_line = b"0"
         deadline = time.monotonic() + 30.0
-        while lines < 150 and time.monotonic() < deadline:  # ~0.6 s of 250 Hz rows
+        while len(announced) < 150 and time.monotonic() < deadline:  # ~0.6 s of 250 Hz rows
             line = child.stdout.readline()
             if line:
-                lines += 1
-                last_line = line
-        assert lines == 150, "the writer child did not start"
+                announced.append(float(line))
+        assert len(announced) == 150, "the writer child did not start"
+        kill_s = time.time()
         child.send_signal(signal.SIGKILL)
-        rest = child.communicate(timeout=10)[0]
+        child.wait(timeout=10)
+        announced += [float(x) for x in child.stdout.read().split()]  # read-ahead included
     finally:
         if child.poll() is None:
             child.kill()
-    last_produced = float((rest.split() or [last_line])[-1])
     frames = read_framelog(tmp_path / "frames.hlf")
-    assert frames.rows >= 100
-    last_frame = float(frames.columns["time_s"][-1])
     np.testing.assert_array_equal(frames.columns["i"], np.arange(frames.rows))  # no holes
+    np.testing.assert_array_equal(frames.columns["time_s"], announced[: frames.rows])
     tlog = read_tlog(tmp_path / "flight.tlog")
-    last_tlog = tlog[-1][0]
-    assert len(tlog) >= 100
-    report = {"frame_lost_s": last_produced - last_frame, "tlog_lost_s": last_produced - last_tlog}
+    assert [t for t, _ in tlog] == pytest.approx(announced[: len(tlog)], abs=2e-6)
+
+    def loss_window_s(logged: int) -> float:
+        """Age at the kill of the oldest row the log is missing (0 if none)."""
+        return kill_s - announced[logged] if logged < len(announced) else 0.0
+
+    report = {
+        "frame_loss_window_s": loss_window_s(frames.rows), "tlog_loss_window_s": loss_window_s(len(tlog)),
+        "rows_announced": len(announced), "frame_rows": frames.rows, "tlog_rows": len(tlog),
+    }
     print(json.dumps(report))
-    assert report["frame_lost_s"] <= 0.1, json.dumps(report)
-    assert report["tlog_lost_s"] <= 0.1, json.dumps(report)
+    assert frames.rows >= 100 and len(tlog) >= 100, json.dumps(report)
+    assert report["frame_loss_window_s"] <= 0.1, json.dumps(report)
+    assert report["tlog_loss_window_s"] <= 0.1, json.dumps(report)
