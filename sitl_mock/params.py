@@ -30,7 +30,6 @@ class ParamSpec:
     min_value: float
     max_value: float
     description: str
-    is_read_only: bool = False
 
     @property
     def is_int(self) -> bool:
@@ -81,8 +80,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("GF_MAX_VER_DIST", 10.0, 0.0, 1000.0, "geofence ceiling above home [m] (0: none)"),
     _i("EKF2_EV_CTRL", 15, 0, 15, "external vision fusion bits: 1 hpos 2 vpos 4 vel 8 yaw"),
     _f("SIM_SLUP_LINELEN", 0.5, 0.01, 50.0, "sim: slung-load cable length [m]"),
-    ParamSpec("SIM_SLUP_WEIGHT", MAV_PARAM_TYPE_REAL32, 0.062, 0.001, 100.0,
-              "sim: slung-load mass [kg] (read-only: load.mass_kg of the vehicle file)", is_read_only=True),
+    _f("SIM_SLUP_WEIGHT", 0.062, 0.001, 100.0, "sim: slung-load mass [kg]"),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {spec.name: spec for spec in PARAM_SPECS}
@@ -113,7 +111,7 @@ class ParamStore:
             spec = SPEC_BY_NAME.get(name)
             if spec is None:
                 raise KeyError(f"unknown parameter {name!r}")
-            result = self.set(name, value, spec.param_type, is_startup=True)
+            result = self.set(name, value, spec.param_type)
             if not result.accepted:
                 raise ValueError(f"parameter {name}: {result.reason}")
 
@@ -149,17 +147,12 @@ class ParamStore:
         """Call ``listener(name, value)`` after each accepted change."""
         self._listeners.append(listener)
 
-    def set(self, name: str, value: float, param_type: int, *, is_startup: bool = False) -> ParamSetResult:
-        """Validate and store; the result says why a value was refused.
-
-        Read-only parameters change only at start-up (from the vehicle file).
-        """
+    def set(self, name: str, value: float, param_type: int) -> ParamSetResult:
+        """Validate and store; the result says why a value was refused."""
         spec = SPEC_BY_NAME.get(name)
         if spec is None:
             return ParamSetResult(False, name, math.nan, "unknown parameter")
         current = self._values[name]
-        if spec.is_read_only and not is_startup:
-            return ParamSetResult(False, name, current, "read-only")
         if param_type != spec.param_type:
             return ParamSetResult(False, name, current, f"wrong type {param_type} (expects {spec.param_type})")
         if not math.isfinite(value):

@@ -44,7 +44,6 @@ from sitl_mock.physics import AttitudeCommand, PhysicsState, SlungLoadPhysics
 from sitl_mock.vehicle_config import VehicleConfig, px4_params
 
 _SETPOINT_TYPES = ("SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET")
-_SIM_PARAMS = ("SIM_SLUP_LINELEN",)
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +126,11 @@ class FaultControl:
         """Change the cable length in flight (longer at once, shorter by reeling in)."""
         self._v._physics.set_cable_length(cable_length_m)
         self._log("cable", f"{cable_length_m:g} m")
+
+    def set_load_mass(self, load_mass_kg: float) -> None:
+        """Change the load's mass in flight (from the next physics sub-step)."""
+        self._v._physics.set_load_mass(load_mass_kg)
+        self._log("load_mass", f"{load_mass_kg:g} kg")
 
 
 class MockVehicle:
@@ -313,8 +317,10 @@ class MockVehicle:
     def _on_param(self, name: str, value: float) -> None:
         if self._controller.apply_px4_param(name, value):
             return
-        if name in _SIM_PARAMS:
+        if name == "SIM_SLUP_LINELEN":
             self._physics.set_cable_length(value)
+        elif name == "SIM_SLUP_WEIGHT":
+            self._physics.set_load_mass(value)
 
     def _snapshot(self) -> telemetry.Snapshot:
         s, ap = self._state, self.autopilot

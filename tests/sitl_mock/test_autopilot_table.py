@@ -298,9 +298,3 @@ def test_geofence_box() -> None:
     assert is_outside(box, np.array([0.0, 0.0, -3.5]), home)  # above the ceiling
     np.testing.assert_allclose(clamp_inside(box, np.array([3.5, 0.0, -4.0]), home), [2.7, 0.0, -2.7])
 
-
-def test_read_only_param() -> None:
-    store = ParamStore({"SIM_SLUP_WEIGHT": 0.1})  # from the vehicle file at start-up
-    assert store["SIM_SLUP_WEIGHT"] == 0.1
-    result = store.set("SIM_SLUP_WEIGHT", 0.2, MAV_PARAM_TYPE_REAL32)
-    assert not result.accepted and result.reason == "read-only" and store["SIM_SLUP_WEIGHT"] == 0.1

@@ -120,6 +120,9 @@ async def test_cable_length_change_at_run_time(vehicle: MockVehicle, client: Mav
     assert np.linalg.norm(s.load_pos_ned_m - s.drone_pos_ned_m) == pytest.approx(1.0, abs=0.02)
     with pytest.raises(ValueError):
         vehicle.faults.set_cable_length(-1.0)
+    vehicle.faults.set_load_mass(0.2)
+    assert vehicle._physics.load_mass_kg == pytest.approx(0.2)
+    assert [e.tag for e in vehicle.events.of_kind(EventKind.FAULT)] == ["cable", "load_mass"]
 
 
 def _marker_bytes(frame: bytes) -> bytes:

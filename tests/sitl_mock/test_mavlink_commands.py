@@ -274,6 +274,8 @@ async def test_gain_param_reaches_the_controller(vehicle: MockVehicle, client: M
     assert vehicle._controller.gains.xy_p == 1.5
     await client.param_set("SIM_SLUP_LINELEN", 0.8, mavlink.MAV_PARAM_TYPE_REAL32)
     assert vehicle._physics.cable_length_m == pytest.approx(0.8)
+    await client.param_set("SIM_SLUP_WEIGHT", 0.1, mavlink.MAV_PARAM_TYPE_REAL32)
+    assert vehicle._physics.load_mass_kg == pytest.approx(0.1)
 
 
 async def test_garbage_is_counted_and_survived(vehicle: MockVehicle, client: MavlinkClient, fly: Any) -> None:
