@@ -126,8 +126,8 @@ def _render(report: object, elapsed_s: float) -> str:
     for r in report.searches:
         lines.append(
             f"search over {','.join(r.terminals)}: {r.termination.name.lower()} after {r.generations} "
-            f"generations, cost {r.cost:.2e}, {r.n_evaluated} evaluated, {r.n_simulated} simulated, "
-            f"{r.elapsed_s:.1f} s"
+            f"generations ({r.restarts} restarts), cost {r.cost:.2e}, {r.n_evaluated} evaluated, "
+            f"{r.n_simulated} simulated, {r.n_failed} failed, {r.elapsed_s:.1f} s"
         )
     verdict = "verified" if report.verified else "NOT verified"
     lines.append(f"{verdict}: max J_h {report.max_j_h:.2e}, max time error {report.max_time_error:.1e} "

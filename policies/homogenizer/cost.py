@@ -89,7 +89,7 @@ class HomogeneityCost:
         self.t_var = np.arange(n_var + 1, dtype=np.float64) * dt
         self.n_simulated = 0
         ones = np.ones((1, problem.n_state + 1))
-        nominal = self._simulate_rows(ones, [dict(problem.params)], self.t)
+        nominal = self._simulate_rows(ones, [dict(problem.params)], self.t, tolerate_errors=False)
         if not np.all(np.isfinite(nominal)):
             raise ValueError(f"{problem.name}: the nominal closed loop does not simulate to finite states")
         self.y_nominal = nominal[:, 0, :]
@@ -103,8 +103,14 @@ class HomogeneityCost:
 
     # ------------------------------------------------------------------ simulation
 
-    def _simulate_rows(self, ratios: Array, params: Sequence[dict[str, float]], t: Array) -> Array:
-        """States ``(len(t), K, n)`` of K closed loops; row k uses ratios[k] and params[k]."""
+    def _simulate_rows(
+        self, ratios: Array, params: Sequence[dict[str, float]], t: Array, tolerate_errors: bool = True
+    ) -> Array:
+        """States ``(len(t), K, n)`` of K closed loops; row k uses ratios[k] and params[k].
+
+        An unbatched model that raises on a candidate gives NaN states for that row
+        (counted as a failure by :meth:`evaluate`) unless ``tolerate_errors`` is False.
+        """
         p = self.problem
         k_rows, n = ratios.shape[0], p.n_state
         r0 = ratios[:, 0]
@@ -118,18 +124,24 @@ class HomogeneityCost:
                 return r0[:, None] * p.base_control(rs * x)
 
             args = (batch, control, t) if x0 is None else (batch, control, t, x0)
-            out = np.asarray(p.simulate(*args), dtype=np.float64)
+            try:
+                out = np.asarray(p.simulate(*args), dtype=np.float64)
+            except Exception as exc:  # report the model's own error with the problem's name
+                raise ValueError(f"{p.name}: simulate raised {type(exc).__name__}: {exc}") from exc
             expected = (t.shape[0], k_rows, n)
             if out.shape != expected:
                 raise ValueError(f"{p.name}: simulate returned shape {out.shape}, expected {expected}")
             return out
         out = np.full((t.shape[0], k_rows, n), np.nan)
         for k in range(k_rows):
-            out[:, k, :] = self._simulate_one(r0[k], rs[k], params[k], None if x0 is None else x0[k], t)
+            out[:, k, :] = self._simulate_one(
+                r0[k], rs[k], params[k], None if x0 is None else x0[k], t, tolerate_errors
+            )
         return out
 
     def _simulate_one(
-        self, r0: float, rs: Array, params: dict[str, float], x0: Array | None, t: Array
+        self, r0: float, rs: Array, params: dict[str, float], x0: Array | None, t: Array,
+        tolerate_errors: bool,
     ) -> Array:
         p = self.problem
 
@@ -140,7 +152,9 @@ class HomogeneityCost:
             with np.errstate(all="ignore"):
                 args = (params, control, t) if x0 is None else (params, control, t, x0)
                 out = np.asarray(p.simulate(*args), dtype=np.float64)
-        except Exception:  # a user's model may refuse a wild candidate: the row fails, the search goes on
+        except Exception as exc:  # a user's model may refuse a wild candidate: that row fails
+            if not tolerate_errors:
+                raise ValueError(f"{p.name}: simulate raised {type(exc).__name__}: {exc}") from exc
             return np.full((t.shape[0], p.n_state), np.nan)
         if out.shape != (t.shape[0], p.n_state):
             raise ValueError(

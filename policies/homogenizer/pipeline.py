@@ -132,7 +132,8 @@ class HomogenizeReport:
                     "terminals": list(r.terminals), "trees": list(r.trees), "cost": r.cost,
                     "j_h": list(r.j_h), "termination": r.termination.name,
                     "generations": r.generations, "evaluated": r.n_evaluated,
-                    "simulated": r.n_simulated, "elapsed_s": r.elapsed_s,
+                    "simulated": r.n_simulated, "failed": r.n_failed, "restarts": r.restarts,
+                    "elapsed_s": r.elapsed_s,
                 }
                 for r in self.searches
             ],

@@ -94,6 +94,8 @@ class SearchResult:
     """Individuals whose fitness was computed."""
     n_simulated: int
     """Varied closed loops actually simulated (the cache removes the rest)."""
+    n_failed: int
+    """Candidates whose varied loop failed (non-finite, or the model raised); cost FAILED_COST."""
     elapsed_s: float
     history: tuple[Generation, ...]
 
@@ -124,6 +126,7 @@ class _Fitness:
         }
         self.cache: dict[tuple[int, tuple[float, ...]], tuple[float, float]] = {}
         self.n_evaluated = 0
+        self.n_failed = 0
 
     def semantic_key(self, ind: MultiTree) -> tuple[float, ...]:
         """The rounded coefficient ratios on every case: equal keys, equal fitness."""
@@ -157,6 +160,7 @@ class _Fitness:
         if todo:
             key_list = list(todo)
             res = self.cost.evaluate(np.stack([todo[k] for k in key_list]), [k[0] for k in key_list])
+            self.n_failed += res.n_failed
             for k, j, g in zip(key_list, res.j_h, res.gamma, strict=True):
                 self.cache[k] = (float(j), float(g))
         w = self.settings.time_weight
@@ -280,7 +284,7 @@ def search(
         trees=best.key(), terminals=tuple(names), cost=float(best.cost),
         fitness=float(best.fitness.values[0]), j_h=j_h, gamma=gamma, zeta_ratio=zeta,
         termination=termination, generations=gen, restarts=restarts, n_evaluated=fit.n_evaluated,
-        n_simulated=cost.n_simulated, elapsed_s=clock() - start, history=tuple(history),
+        n_simulated=cost.n_simulated, n_failed=fit.n_failed, elapsed_s=clock() - start, history=tuple(history),
     )
 
 

@@ -23,6 +23,7 @@ from policies.homogenizer import (
     make_cases,
 )
 from policies.homogenizer.builtin import driver_load_problem, pendulum_problem
+from policies.homogenizer.cost import FAILED_COST
 from policies.homogenizer.search import search
 from policies.homogenizer.symbolic import (
     normalized,
@@ -226,3 +227,33 @@ def test_cli_bad_input_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert "unknown parameter 'q'" in capsys.readouterr().err
     assert policies_main(["homogenize", "nope:fn", "--quiet"]) == 2
     assert "cannot import module 'nope'" in capsys.readouterr().err
+
+
+def _decay_model(params: dict[str, float], controller: object, t: np.ndarray) -> np.ndarray:
+    """x(t) = exp(-k t) in two channels; refuses stiff cases (k > 3) and broken ones (k < 0.2)."""
+    if params["k"] > 3.0:
+        raise RuntimeError("too stiff for my solver")
+    if params["k"] < 0.2:
+        raise RuntimeError("nominal broken")
+    e = np.exp(-params["k"] * t)
+    return np.stack([e, 0.5 * e], axis=1)
+
+
+def test_a_model_that_raises_on_a_candidate_counts_a_failure() -> None:
+    problem = HomogenizationProblem(
+        name="decay", simulate=_decay_model, params={"k": 1.5}, gains=np.zeros((1, 2)),
+        horizon_s=4.0, dt_s=0.05,
+    )
+    cases = make_cases(problem, factors=[0.5, 2.5])  # k = 0.75 runs, k = 3.75 raises
+    res = HomogeneityCost(problem, cases).evaluate(np.ones((2, 3)), [0, 1])
+    assert res.n_failed == 1 and res.j_h[1] == FAILED_COST and res.j_h[0] < 1e-5
+    assert res.gamma[0] == pytest.approx(2.0, rel=1e-6)
+
+
+def test_a_model_that_raises_on_the_nominal_is_a_clear_error() -> None:
+    problem = HomogenizationProblem(
+        name="decay", simulate=_decay_model, params={"k": 0.1}, gains=np.zeros((1, 2)),
+        horizon_s=4.0, dt_s=0.05,
+    )
+    with pytest.raises(ValueError, match="decay: simulate raised RuntimeError: nominal broken"):
+        HomogeneityCost(problem, make_cases(problem))
