@@ -2,9 +2,11 @@
 
 The process form of :class:`sitl_mock.vehicle.MockVehicle`. It prints one JSON
 line when ready (``{"event": "ready", "mavlink": [host, port], "natnet_command":
-[...], ...}``) so scripts can find ephemeral ports, runs until SIGINT/SIGTERM or
-``--duration`` seconds of simulation time, then prints (and with ``--json``
-writes) a summary: mode changes, failsafes, counters.
+[...], ...}``) so scripts can find ephemeral ports, runs until SIGINT/SIGTERM,
+``quit`` on stdin or ``--duration`` seconds of simulation time, then prints (and
+with ``--json`` writes) a summary: mode changes, failsafes, faults, counters.
+With ``--control-stdin`` it takes run-time fault commands, one per line
+(``link down``, ``mocap frozen``, ``cable 0.8`` ...), answering each with JSON.
 
 Defaults are PX4 SITL's: MAVLink bound on 127.0.0.1:14580, sent to 14540;
 NatNet command 1510, data 1511; real-time clock.
@@ -26,7 +28,7 @@ from sitl_mock.events import EventKind
 from sitl_mock.faults import LinkFaults
 from sitl_mock.mavlink_io import MavlinkConfig, signing_timestamp_now
 from sitl_mock.mocap_link import MocapLinkConfig
-from sitl_mock.vehicle import MockVehicle, VehicleOptions
+from sitl_mock.vehicle import FaultControl, MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig, VehicleConfigError
 
 
@@ -92,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--loss", type=float, default=None, help="MAVLink per-datagram loss probability")
     g.add_argument("--corrupt", type=float, default=None, help="MAVLink per-datagram corruption probability")
     g.add_argument("--delay", type=float, default=None, help="MAVLink one-way delay [s, simulation time]")
+    ap.add_argument("--control-stdin", action="store_true",
+                    help=f"read run-time fault commands from stdin: {FAULT_COMMANDS}")
     ap.add_argument("--json", help="write the summary as JSON to this file")
     return ap
 
@@ -149,6 +153,7 @@ def summary(v: MockVehicle) -> dict[str, Any]:
         "is_armed": v.is_armed,
         "modes": [[round(e.t_s, 3), e.tag, e.text] for e in v.events.of_kind(EventKind.MODE)],
         "failsafes": [[round(e.t_s, 3), e.tag, e.text] for e in v.events.of_kind(EventKind.FAILSAFE)],
+        "faults": [[round(e.t_s, 3), e.tag, e.text] for e in v.events.of_kind(EventKind.FAULT)],
         "counters": dict(sorted(v.events.counters.items())),
         "clock": {
             "answered": stats.answered,
@@ -160,8 +165,65 @@ def summary(v: MockVehicle) -> dict[str, Any]:
     }
 
 
-async def run(options: VehicleOptions, duration_s: float | None) -> dict[str, Any]:
-    """Run a vehicle until a signal or ``duration_s`` of simulation time; return the summary."""
+FAULT_COMMANDS = (
+    "link down | link up | link loss P | link corrupt P | link delay S | "
+    "mocap frozen | mocap live | mocap dropped | mocap restored | cable L_M | load M_KG | quit"
+)
+
+
+def fault_command(faults: FaultControl, line: str) -> dict[str, Any]:
+    """Apply one run-time fault command (see FAULT_COMMANDS); the JSON-ready reply."""
+    words = line.split()
+    try:
+        match words:
+            case ["link", "down"]:
+                faults.link_down(True)
+            case ["link", "up"]:
+                faults.link_down(False)
+            case ["link", "loss", p]:
+                faults.set_link(loss_probability=float(p))
+            case ["link", "corrupt", p]:
+                faults.set_link(corrupt_probability=float(p))
+            case ["link", "delay", s]:
+                faults.set_link(delay_s=float(s))
+            case ["mocap", "frozen" | "live" as what]:
+                faults.mocap_frozen(what == "frozen")
+            case ["mocap", "dropped" | "restored" as what]:
+                faults.mocap_dropped(what == "dropped")
+            case ["cable", length]:
+                faults.set_cable_length(float(length))
+            case ["load", mass]:
+                faults.set_load_mass(float(mass))
+            case _:
+                return {"event": "fault", "ok": False, "command": line, "error": f"expected one of: {FAULT_COMMANDS}"}
+    except ValueError as exc:
+        return {"event": "fault", "ok": False, "command": line, "error": str(exc)}
+    return {"event": "fault", "ok": True, "command": line}
+
+
+async def control_loop(faults: FaultControl, stop: asyncio.Event) -> None:
+    """Read fault commands from stdin, one per line, answering each with a JSON line."""
+    loop = asyncio.get_running_loop()
+    reader = asyncio.StreamReader()
+    transport, _ = await loop.connect_read_pipe(lambda: asyncio.StreamReaderProtocol(reader), sys.stdin)
+    try:
+        while not stop.is_set():
+            raw = await reader.readline()
+            if not raw:
+                return  # stdin closed: keep running, stop listening
+            line = raw.decode("utf-8", errors="replace").strip()
+            if not line:
+                continue
+            if line == "quit":
+                stop.set()
+                return
+            print(json.dumps(fault_command(faults, line)), flush=True)
+    finally:
+        transport.close()
+
+
+async def run(options: VehicleOptions, duration_s: float | None, control_stdin: bool = False) -> dict[str, Any]:
+    """Run a vehicle until a signal, ``quit`` or ``duration_s`` of simulation time; return the summary."""
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -175,12 +237,19 @@ async def run(options: VehicleOptions, duration_s: float | None) -> dict[str, An
             ready["natnet_data"] = list(data) if data is not None else None
         ready["clock"] = options.clock.mode.value
         print(json.dumps(ready), flush=True)
-        while not stop.is_set():
-            if duration_s is not None and v.sim_time_s >= duration_s:
-                break
-            with contextlib.suppress(TimeoutError):
-                async with asyncio.timeout(0.05):
-                    await stop.wait()
+        control = asyncio.create_task(control_loop(v.faults, stop)) if control_stdin else None
+        try:
+            while not stop.is_set():
+                if duration_s is not None and v.sim_time_s >= duration_s:
+                    break
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(0.05):
+                        await stop.wait()
+        finally:
+            if control is not None:
+                control.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await control
         return summary(v)
 
 
@@ -193,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sitl-mock: {exc}", file=sys.stderr)
         return 2
     try:
-        result = asyncio.run(run(options, args.duration))
+        result = asyncio.run(run(options, args.duration, args.control_stdin))
     except OSError as exc:
         print(f"sitl-mock: cannot open sockets: {exc}", file=sys.stderr)
         return 1

@@ -55,3 +55,21 @@ def test_bad_options_exit_2(args: list[str], message: str, capsys: pytest.Captur
     code = main(["--mavlink-port", "0", "--mavlink-target", "none", "--no-mocap", "--duration", "0.1", *args])
     assert code == 2
     assert message in capsys.readouterr().err
+
+
+def test_run_time_faults_on_stdin() -> None:
+    proc = subprocess.Popen(
+        [*CMD, "--mavlink-port", "0", "--mavlink-target", "none", "--no-mocap", "--speed", "4", "--control-stdin"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        out, err = proc.communicate("link down\nlink loss 0.5\nmocap frozen\ncable 0.8\nload 0.1\nwarp 9\nquit\n", timeout=40)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    lines = [json.loads(line) for line in out.splitlines()]
+    replies = [r for r in lines if r["event"] == "fault"]
+    assert [r["ok"] for r in replies] == [True, True, True, True, True, False]
+    assert "expected one of" in replies[-1]["error"]
+    tags = [f[1] for f in lines[-1]["faults"]]
+    assert tags == ["link_down", "link", "mocap_frozen", "cable", "load_mass"]
