@@ -15,21 +15,17 @@ forged or replayed incoming frames are dropped and counted.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
 from companion.latest import Clock, Latest
 from companion.link import modes
 from companion.link.base import (
     AutopilotKind,
     CommandRejectedError,
-    CommandTimeoutError,
     FlightMode,
     LinkConfig,
     LinkStats,
@@ -37,6 +33,7 @@ from companion.link.base import (
     VehicleStatus,
 )
 from companion.link.codec import load_signing_key, make_codec, setup_signing
+from companion.link.commands import CommandChannel
 from companion.link.preflight import FailsafePolicy, PreflightReport, check_failsafes
 from companion.link.senders import SetpointEncoder
 from companion.link.tracker import VehicleTracker
@@ -46,8 +43,6 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_STATE_ACTIVE = 4
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_IN_PROGRESS = 5
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_SET_MODE = 176
@@ -56,13 +51,7 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 FORCE_DISARM_MAGIC = 21196.0
 _WATCH_PERIOD_S = 0.1
-_MAX_IN_PROGRESS_WAITS = 10
 _NAN = float("nan")
-
-
-def _enum_name(enum: str, value: int) -> str:
-    entry = mavlink2.enums.get(enum, {}).get(value)
-    return entry.name if entry is not None else f"{enum}({value})"
 
 
 class MavlinkLink(SetpointEncoder):
@@ -87,14 +76,12 @@ class MavlinkLink(SetpointEncoder):
             clock, config.target_system, config.target_component,
             config.heartbeat_timeout_s, config.statustext_history,
         )
-        self._command_lock = asyncio.Lock()
-        self._ack_waiter: tuple[int, asyncio.Future[int]] | None = None
-        self._ack_in_progress = False
-        self._param_waiters: dict[str, asyncio.Future[tuple[float, int]]] = {}
-        self._param_types: dict[str, int] = {}
+        self._commands = CommandChannel(
+            mav, self._protocol.send, self._target, config.source_system,
+            config.command_timeout_s, config.command_retries,
+        )
         self._listeners: list[Callable[[Any], None]] = []
         self._tasks: list[asyncio.Task[None]] = []
-        self._counters_extra = {"command_retries": 0, "command_timeouts": 0}
         self._closed = False
         self.heartbeat_gate: Callable[[], bool] | None = None
         """When set, the periodic HEARTBEAT goes out only while ``heartbeat_gate()`` is True.
@@ -134,11 +121,7 @@ class MavlinkLink(SetpointEncoder):
             task.cancel()
         if self._tasks:
             await asyncio.wait(self._tasks, timeout=timeout_s)
-        if self._ack_waiter is not None and not self._ack_waiter[1].done():
-            self._ack_waiter[1].cancel()
-        for fut in self._param_waiters.values():
-            if not fut.done():
-                fut.cancel()
+        self._commands.cancel_all()
         if self._protocol.transport is not None:
             self._protocol.transport.close()
 
@@ -198,8 +181,8 @@ class MavlinkLink(SetpointEncoder):
             unknown_msgid=c.unknown_msgid,
             tx_no_peer=c.tx_no_peer,
             tx_errors=c.tx_errors,
-            command_retries=self._counters_extra["command_retries"],
-            command_timeouts=self._counters_extra["command_timeouts"],
+            command_retries=self._commands.retries_sent,
+            command_timeouts=self._commands.timeouts,
             tlog_dropped=c.tlog_dropped,
         )
 
@@ -233,30 +216,11 @@ class MavlinkLink(SetpointEncoder):
         elif msg.get_srcSystem() == self._tracker.target_system:
             msg_type = msg.get_type()
             if msg_type == "COMMAND_ACK":
-                self._on_command_ack(msg)
+                self._commands.on_command_ack(msg)
             elif msg_type == "PARAM_VALUE":
-                self._on_param_value(msg)
+                self._commands.on_param_value(msg)
         for listener in self._listeners:
             listener(msg)
-
-    def _on_command_ack(self, msg: Any) -> None:
-        waiter = self._ack_waiter
-        if waiter is None or msg.command != waiter[0] or waiter[1].done():
-            return
-        target = getattr(msg, "target_system", 0)
-        if target not in (0, self.config.source_system):
-            return
-        if msg.result == MAV_RESULT_IN_PROGRESS:
-            self._ack_in_progress = True
-            return
-        waiter[1].set_result(int(msg.result))
-
-    def _on_param_value(self, msg: Any) -> None:
-        name = str(msg.param_id)
-        self._param_types[name] = int(msg.param_type)
-        fut = self._param_waiters.get(name)
-        if fut is not None and not fut.done():
-            fut.set_result((float(msg.param_value), int(msg.param_type)))
 
     # ---------------------------------------------------------------- periodic
     async def _watch_loop(self) -> None:
@@ -305,55 +269,7 @@ class MavlinkLink(SetpointEncoder):
         when no answer came after every retry. After an IN_PROGRESS ack the link stops
         resending and waits up to 10 more per-try timeouts for the final result.
         """
-        name = _enum_name("MAV_CMD", command)
-        p = [*map(float, params), *([0.0] * 7)][:7]
-        per_try_s = self.config.command_timeout_s if timeout_s is None else timeout_s
-        tries = 1 + (self.config.command_retries if retries is None else retries)
-        async with self._command_lock:
-            fut: asyncio.Future[int] = asyncio.get_running_loop().create_future()
-            self._ack_waiter = (command, fut)
-            try:
-                result = await self._await_answer(
-                    fut,
-                    lambda n: self._send(self._mav.command_long_encode(*self._target(), command, n, *p)),
-                    per_try_s,
-                    tries,
-                    name,
-                )
-            finally:
-                self._ack_waiter = None
-        if result != MAV_RESULT_ACCEPTED:
-            raise CommandRejectedError(name, result, _enum_name("MAV_RESULT", result))
-
-    async def _await_answer(
-        self,
-        fut: asyncio.Future[Any],
-        send: Callable[[int], bool],
-        per_try_s: float,
-        tries: int,
-        what: str,
-    ) -> Any:
-        attempt = 0
-        in_progress_waits = 0
-        self._ack_in_progress = False
-        send(attempt)
-        while True:
-            try:
-                async with asyncio.timeout(per_try_s):
-                    return await asyncio.shield(fut)
-            except TimeoutError:
-                # once the vehicle said IN_PROGRESS, wait (bounded) instead of resending
-                if self._ack_in_progress and in_progress_waits < _MAX_IN_PROGRESS_WAITS:
-                    in_progress_waits += 1
-                    continue
-                attempt += 1
-                if attempt >= tries:
-                    self._counters_extra["command_timeouts"] += 1
-                    raise CommandTimeoutError(
-                        f"{what}: no answer from the vehicle after {tries} tries of {per_try_s:g} s"
-                    ) from None
-                self._counters_extra["command_retries"] += 1
-                send(attempt)
+        await self._commands.command_long(command, params, timeout_s=timeout_s, retries=retries)
 
     async def arm(self) -> None:
         self._require_vehicle()
@@ -409,11 +325,9 @@ class MavlinkLink(SetpointEncoder):
 
     async def read_param(self, name: str) -> float:
         """A parameter's value (PARAM_REQUEST_READ, retried), decoded per autopilot."""
-        value, param_type = await self._param_exchange(
-            name,
-            lambda _n: self._send(
-                self._mav.param_request_read_encode(*self._target(), name.encode("ascii"), -1)
-            ),
+        self._require_vehicle()
+        value, param_type = await self._commands.param(
+            name, lambda: self._mav.param_request_read_encode(*self._target(), name.encode("ascii"), -1)
         )
         return modes.decode_param_value(self._tracker.vehicle.autopilot, param_type, value)
 
@@ -421,39 +335,18 @@ class MavlinkLink(SetpointEncoder):
         """Set a parameter (PARAM_SET, retried until the vehicle echoes it); returns the echo."""
         if not math.isfinite(value):
             raise ValueError(f"parameter {name} value must be finite, got {value!r}")
-        if name not in self._param_types:
+        if name not in self._commands.param_types:
             await self.read_param(name)
-        param_type = self._param_types[name]
+        param_type = self._commands.param_types[name]
         kind = self._tracker.vehicle.autopilot
         wire = modes.encode_param_value(kind, param_type, value)
-        echo, echo_type = await self._param_exchange(
-            name,
-            lambda _n: self._send(
-                self._mav.param_set_encode(*self._target(), name.encode("ascii"), wire, param_type)
-            ),
+        echo, echo_type = await self._commands.param(
+            name, lambda: self._mav.param_set_encode(*self._target(), name.encode("ascii"), wire, param_type)
         )
         decoded = modes.decode_param_value(kind, echo_type, echo)
         if not math.isclose(decoded, value, rel_tol=1e-6, abs_tol=1e-6):
             raise CommandRejectedError(f"PARAM_SET {name}={value:g}", 0, f"vehicle kept {decoded:g}")
         return decoded
-
-    async def _param_exchange(self, name: str, send: Callable[[int], bool]) -> tuple[float, int]:
-        if not 0 < len(name) <= 16 or not name.isascii():
-            raise ValueError(f"a MAVLink parameter name is 1..16 ASCII characters, got {name!r}")
-        self._require_vehicle()
-        async with self._command_lock:
-            fut: asyncio.Future[tuple[float, int]] = asyncio.get_running_loop().create_future()
-            self._param_waiters[name] = fut
-            try:
-                result: tuple[float, int] = await self._await_answer(
-                    fut, send, self.config.command_timeout_s, 1 + self.config.command_retries,
-                    f"parameter {name}",
-                )
-            finally:
-                self._param_waiters.pop(name, None)
-                with contextlib.suppress(asyncio.CancelledError):
-                    fut.cancel()
-        return result
 
     async def check_preflight(self, policy: FailsafePolicy | None = None) -> PreflightReport:
         """Read and judge the vehicle's failsafe parameters (:mod:`companion.link.preflight`)."""
