@@ -147,6 +147,7 @@ class MockVehicle:
         self._physics = SlungLoadPhysics(cfg, np.random.default_rng(seeds[0]))
         self._controller = CascadedController(cfg)
         self.dt_s = 1.0 / cfg.mocap.rate_hz
+        self._stale_answer_ms = 1000.0 * (cfg.mocap.latency_s + 2.0 * self.dt_s) + 1.0
         self._frame = 0
         self._state: PhysicsState = self._physics.state
         self.autopilot = Autopilot(self.params, self.events, home_ned_m=np.array(self._state.drone_pos_ned_m))
@@ -313,6 +314,11 @@ class MockVehicle:
     def _on_arrival(self, msg: Any) -> None:
         if msg.get_type() in _SETPOINT_TYPES and self._pacer is not None:
             self._pacer.setpoint_arrived()
+            # The lockstep contract stamps an answer with its frame's time: count answers
+            # older than the mocap latency plus two frames (a companion running behind).
+            age_ms = self.sim_time_s * 1000.0 - float(msg.time_boot_ms)
+            if self.options.clock.mode == ClockMode.LOCKSTEP and age_ms > self._stale_answer_ms:
+                self.events.count("setpoint.stale")
 
     def _on_param(self, name: str, value: float) -> None:
         if self._controller.apply_px4_param(name, value):

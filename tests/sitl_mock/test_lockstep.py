@@ -69,6 +69,7 @@ async def test_lockstep_repeats_exactly_and_free_runs_when_silent() -> None:
     assert stats.answered >= LAST_ANSWERED - 1  # every frame up to the last answered one
     assert stats.timeouts == 1 and stats.free_run_frames > 0
     assert v.events.counters["setpoint.accepted"] == LAST_ANSWERED
+    assert v.events.counters["setpoint.stale"] == 0  # every answer carried its frame's time
     assert v.events.first(EventKind.MODE, "OFFBOARD") is not None and v.events.first(EventKind.ARM) is not None
     lost = v.events.first(EventKind.FAILSAFE, "offboard")
     assert lost is not None
