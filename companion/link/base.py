@@ -226,15 +226,21 @@ class LinkConfig:
             if not (isinstance(value, int) and 1 <= value <= 255):
                 raise ValueError(f"link.{name} must be an integer in 1..255, got {value!r}")
         if self.target_system is not None and not 1 <= self.target_system <= 255:
-            raise ValueError(f"link.target_system must be in 1..255 or null, got {self.target_system!r}")
+            raise ValueError(
+                f"link.target_system must be in 1..255 or null, got {self.target_system!r}"
+            )
         for name in ("heartbeat_rate_hz", "heartbeat_timeout_s", "command_timeout_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"link.{name} must be a positive number, got {value!r}")
         if not (isinstance(self.command_retries, int) and 0 <= self.command_retries <= 20):
-            raise ValueError(f"link.command_retries must be an integer in 0..20, got {self.command_retries!r}")
+            raise ValueError(
+                f"link.command_retries must be an integer in 0..20, got {self.command_retries!r}"
+            )
         if not 0 <= self.signing_link_id <= 255:
-            raise ValueError(f"link.signing_link_id must be in 0..255, got {self.signing_link_id!r}")
+            raise ValueError(
+                f"link.signing_link_id must be in 0..255, got {self.signing_link_id!r}"
+            )
         if self.statustext_history < 0:
             raise ValueError("link.statustext_history must be >= 0")
 

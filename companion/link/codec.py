@@ -94,12 +94,16 @@ def setup_signing(
 ) -> None:
     """Turn signing on, as ``mavutil.mavfile.setup_signing`` does, with unsigned frames rejected."""
     if len(secret_key) != SIGNING_KEY_BYTES:
-        raise SigningKeyError(f"a MAVLink signing key is {SIGNING_KEY_BYTES} bytes, got {len(secret_key)}")
+        raise SigningKeyError(
+            f"a MAVLink signing key is {SIGNING_KEY_BYTES} bytes, got {len(secret_key)}"
+        )
     mav.signing.secret_key = bytes(secret_key)
     mav.signing.sign_outgoing = sign_outgoing
     mav.signing.allow_unsigned_callback = _reject_unsigned
     mav.signing.link_id = link_id
-    mav.signing.timestamp = signing_timestamp_now() if initial_timestamp is None else initial_timestamp
+    mav.signing.timestamp = (
+        signing_timestamp_now() if initial_timestamp is None else initial_timestamp
+    )
 
 
 def load_signing_key(path: Path) -> bytes:

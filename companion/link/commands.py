@@ -103,8 +103,12 @@ class CommandChannel:
             try:
                 result: int = await self._exchange(
                     fut,
-                    lambda n: self._send(self._mav.command_long_encode(*self._target(), command, n, *p)),
-                    per_try_s, tries, name,
+                    lambda n: self._send(
+                        self._mav.command_long_encode(*self._target(), command, n, *p)
+                    ),
+                    per_try_s,
+                    tries,
+                    name,
                 )
             finally:
                 self._ack_waiter = None
@@ -120,7 +124,10 @@ class CommandChannel:
             self._param_waiters[name] = fut
             try:
                 result: tuple[float, int] = await self._exchange(
-                    fut, lambda _n: self._send(make_msg()), self.timeout_s, 1 + self.retries,
+                    fut,
+                    lambda _n: self._send(make_msg()),
+                    self.timeout_s,
+                    1 + self.retries,
                     f"parameter {name}",
                 )
             finally:
@@ -130,7 +137,12 @@ class CommandChannel:
         return result
 
     async def _exchange(
-        self, fut: asyncio.Future[Any], send: Callable[[int], bool], per_try_s: float, tries: int, what: str
+        self,
+        fut: asyncio.Future[Any],
+        send: Callable[[int], bool],
+        per_try_s: float,
+        tries: int,
+        what: str,
     ) -> Any:
         attempt = 0
         in_progress_waits = 0

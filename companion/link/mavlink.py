@@ -73,12 +73,19 @@ class MavlinkLink(SetpointEncoder):
         self._protocol = MavlinkDatagramProtocol(mav, self._on_message, tlog, wall_clock)
         super().__init__(mav, self._protocol.send)
         self._tracker = VehicleTracker(
-            clock, config.target_system, config.target_component,
-            config.heartbeat_timeout_s, config.statustext_history,
+            clock,
+            config.target_system,
+            config.target_component,
+            config.heartbeat_timeout_s,
+            config.statustext_history,
         )
         self._commands = CommandChannel(
-            mav, self._protocol.send, self._target, config.source_system,
-            config.command_timeout_s, config.command_retries,
+            mav,
+            self._protocol.send,
+            self._target,
+            config.source_system,
+            config.command_timeout_s,
+            config.command_retries,
         )
         self._listeners: list[Callable[[Any], None]] = []
         self._tasks: list[asyncio.Task[None]] = []
@@ -155,11 +162,15 @@ class MavlinkLink(SetpointEncoder):
         """Where we send: the vehicle's learned (udpin) or configured (udpout) address."""
         return self._protocol.peer
 
-    def setup_signing(self, secret_key: bytes, sign_outgoing: bool = True, link_id: int | None = None) -> None:
+    def setup_signing(
+        self, secret_key: bytes, sign_outgoing: bool = True, link_id: int | None = None
+    ) -> None:
         """Turn MAVLink 2 signing on now (as a configured key file does at open): outgoing frames
         signed when ``sign_outgoing``, unsigned, forged and replayed incoming frames dropped."""
         setup_signing(
-            self._mav, secret_key, sign_outgoing=sign_outgoing,
+            self._mav,
+            secret_key,
+            sign_outgoing=sign_outgoing,
             link_id=self.config.signing_link_id if link_id is None else link_id,
         )
 
@@ -304,7 +315,9 @@ class MavlinkLink(SetpointEncoder):
                 await self.set_mode(FlightMode.OFFBOARD)
             await self.command_long(MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, _NAN, 0.0, 0.0, alt_m))
         else:
-            raise NoVehicleError(f"takeoff needs a PX4 or ArduPilot vehicle, not {vehicle.autopilot.value}")
+            raise NoVehicleError(
+                f"takeoff needs a PX4 or ArduPilot vehicle, not {vehicle.autopilot.value}"
+            )
 
     async def land(self) -> None:
         """PX4: NAV_LAND here; ArduPilot: LAND mode."""
@@ -327,7 +340,8 @@ class MavlinkLink(SetpointEncoder):
         """A parameter's value (PARAM_REQUEST_READ, retried), decoded per autopilot."""
         self._require_vehicle()
         value, param_type = await self._commands.param(
-            name, lambda: self._mav.param_request_read_encode(*self._target(), name.encode("ascii"), -1)
+            name,
+            lambda: self._mav.param_request_read_encode(*self._target(), name.encode("ascii"), -1),
         )
         return modes.decode_param_value(self._tracker.vehicle.autopilot, param_type, value)
 
@@ -341,11 +355,16 @@ class MavlinkLink(SetpointEncoder):
         kind = self._tracker.vehicle.autopilot
         wire = modes.encode_param_value(kind, param_type, value)
         echo, echo_type = await self._commands.param(
-            name, lambda: self._mav.param_set_encode(*self._target(), name.encode("ascii"), wire, param_type)
+            name,
+            lambda: self._mav.param_set_encode(
+                *self._target(), name.encode("ascii"), wire, param_type
+            ),
         )
         decoded = modes.decode_param_value(kind, echo_type, echo)
         if not math.isclose(decoded, value, rel_tol=1e-6, abs_tol=1e-6):
-            raise CommandRejectedError(f"PARAM_SET {name}={value:g}", 0, f"vehicle kept {decoded:g}")
+            raise CommandRejectedError(
+                f"PARAM_SET {name}={value:g}", 0, f"vehicle kept {decoded:g}"
+            )
         return decoded
 
     async def check_preflight(self, policy: FailsafePolicy | None = None) -> PreflightReport:

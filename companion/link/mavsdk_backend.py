@@ -61,20 +61,30 @@ def _euler_deg(q_wxyz: Sequence[float]) -> tuple[float, float, float]:
 
 def _ned_to_body(q_wxyz: Sequence[float], v_ned: Sequence[float]) -> tuple[float, float, float]:
     w, x, y, z = q_wxyz
-    r = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     b = r.T @ np.asarray(v_ned, dtype=np.float64)
     return float(b[0]), float(b[1]), float(b[2])
 
 
 _MODE_FROM_MAVSDK = {
-    "OFFBOARD": FlightMode.OFFBOARD, "HOLD": FlightMode.HOLD, "LAND": FlightMode.LAND,
-    "POSCTL": FlightMode.POSITION, "TAKEOFF": FlightMode.TAKEOFF, "RETURN_TO_LAUNCH": FlightMode.RETURN,
-    "MANUAL": FlightMode.MANUAL, "ALTCTL": FlightMode.MANUAL, "ACRO": FlightMode.MANUAL,
-    "STABILIZED": FlightMode.MANUAL, "RATTITUDE": FlightMode.MANUAL, "UNKNOWN": FlightMode.UNKNOWN,
+    "OFFBOARD": FlightMode.OFFBOARD,
+    "HOLD": FlightMode.HOLD,
+    "LAND": FlightMode.LAND,
+    "POSCTL": FlightMode.POSITION,
+    "TAKEOFF": FlightMode.TAKEOFF,
+    "RETURN_TO_LAUNCH": FlightMode.RETURN,
+    "MANUAL": FlightMode.MANUAL,
+    "ALTCTL": FlightMode.MANUAL,
+    "ACRO": FlightMode.MANUAL,
+    "STABILIZED": FlightMode.MANUAL,
+    "RATTITUDE": FlightMode.MANUAL,
+    "UNKNOWN": FlightMode.UNKNOWN,
 }
 
 
@@ -83,7 +93,9 @@ class MavsdkLink:
 
     def __init__(self, config: LinkConfig, clock: Clock = time.monotonic) -> None:
         if config.signing_key_file is not None:
-            raise LinkError("MAVSDK cannot sign MAVLink 2: use link.backend 'pymavlink' with a signing key")
+            raise LinkError(
+                "MAVSDK cannot sign MAVLink 2: use link.backend 'pymavlink' with a signing key"
+            )
         self.config = config
         self._clock = clock
         self._status: Latest[VehicleStatus] = Latest(clock)
@@ -100,7 +112,9 @@ class MavsdkLink:
         self.mocap: Any = None
 
     @classmethod
-    async def open(cls, config: LinkConfig, clock: Clock = time.monotonic, timeout_s: float = 10.0) -> MavsdkLink:
+    async def open(
+        cls, config: LinkConfig, clock: Clock = time.monotonic, timeout_s: float = 10.0
+    ) -> MavsdkLink:
         """Start MAVSDK, add the connection and wait (bounded) for the first PX4 autopilot."""
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action import ActionAsync
@@ -123,10 +137,23 @@ class MavsdkLink:
             await link.close()
             raise
         link._system = system
-        link.action, link.offboard, link.telemetry = ActionAsync(system), OffboardAsync(system), TelemetryAsync(system)
+        link.action, link.offboard, link.telemetry = (
+            ActionAsync(system),
+            OffboardAsync(system),
+            TelemetryAsync(system),
+        )
         link.param, link.mocap = ParamAsync(system), MocapAsync(system)
-        kind = {1: AutopilotKind.PX4, 2: AutopilotKind.ARDUPILOT}.get(int(await system.autopilot_type()), AutopilotKind.GENERIC)
-        link._publish(replace(link._vehicle, autopilot=kind, system_id=int(await system.get_system_id()), component_id=1))
+        kind = {1: AutopilotKind.PX4, 2: AutopilotKind.ARDUPILOT}.get(
+            int(await system.autopilot_type()), AutopilotKind.GENERIC
+        )
+        link._publish(
+            replace(
+                link._vehicle,
+                autopilot=kind,
+                system_id=int(await system.get_system_id()),
+                component_id=1,
+            )
+        )
         link._start_watchers()
         return link
 
@@ -143,7 +170,10 @@ class MavsdkLink:
     def stats(self) -> LinkStats:
         c = self._counts
         return LinkStats(
-            tx=c["tx"], tx_errors=c["tx_errors"], tx_dropped=c["tx_dropped"], command_timeouts=c["command_timeouts"]
+            tx=c["tx"],
+            tx_errors=c["tx_errors"],
+            tx_dropped=c["tx_dropped"],
+            command_timeouts=c["command_timeouts"],
         )
 
     def is_link_alive(self) -> bool:
@@ -153,7 +183,9 @@ class MavsdkLink:
     async def wait_vehicle(self, timeout_s: float) -> VehicleStatus:
         return await self.wait_status(lambda s: s.heartbeats > 0, timeout_s)
 
-    async def wait_status(self, predicate: Callable[[VehicleStatus], bool], timeout_s: float) -> VehicleStatus:
+    async def wait_status(
+        self, predicate: Callable[[VehicleStatus], bool], timeout_s: float
+    ) -> VehicleStatus:
         """The first status satisfying ``predicate`` within ``timeout_s`` (TimeoutError)."""
         async with asyncio.timeout(timeout_s):
             while not predicate(self._vehicle):
@@ -172,21 +204,39 @@ class MavsdkLink:
     def _start_watchers(self) -> None:
         t = self.telemetry
         self._watch(t.subscribe_armed(), lambda v: {"is_armed": bool(v)})
-        self._watch(t.subscribe_flight_mode(), lambda m: {"mode": _MODE_FROM_MAVSDK.get(m.name, FlightMode.OTHER)})
+        self._watch(
+            t.subscribe_flight_mode(),
+            lambda m: {"mode": _MODE_FROM_MAVSDK.get(m.name, FlightMode.OTHER)},
+        )
         self._watch(t.subscribe_landed_state(), lambda s: {"landed_state": LandedState(int(s))})
-        self._watch(t.subscribe_position_velocity_ned(), lambda pv: {
-            "pos_ned_m": np.array((pv.position.north_m, pv.position.east_m, pv.position.down_m)),
-            "vel_ned_m_s": np.array((pv.velocity.north_m_s, pv.velocity.east_m_s, pv.velocity.down_m_s)),
-            "local_position_time_s": self._clock(),
-        })
-        self._watch(t.subscribe_attitude_euler(), lambda e: {
-            "attitude_rpy_rad": np.radians((e.roll_deg, e.pitch_deg, e.yaw_deg)), "attitude_time_s": self._clock(),
-        })
-        self._watch(t.subscribe_status_text(), lambda s: {
-            "statustexts": (*self._vehicle.statustexts, StatusText(self._clock(), int(s.type), str(s.text)))[
-                -self.config.statustext_history :
-            ],
-        })
+        self._watch(
+            t.subscribe_position_velocity_ned(),
+            lambda pv: {
+                "pos_ned_m": np.array(
+                    (pv.position.north_m, pv.position.east_m, pv.position.down_m)
+                ),
+                "vel_ned_m_s": np.array(
+                    (pv.velocity.north_m_s, pv.velocity.east_m_s, pv.velocity.down_m_s)
+                ),
+                "local_position_time_s": self._clock(),
+            },
+        )
+        self._watch(
+            t.subscribe_attitude_euler(),
+            lambda e: {
+                "attitude_rpy_rad": np.radians((e.roll_deg, e.pitch_deg, e.yaw_deg)),
+                "attitude_time_s": self._clock(),
+            },
+        )
+        self._watch(
+            t.subscribe_status_text(),
+            lambda s: {
+                "statustexts": (
+                    *self._vehicle.statustexts,
+                    StatusText(self._clock(), int(s.type), str(s.text)),
+                )[-self.config.statustext_history :],
+            },
+        )
         self._tasks.append(asyncio.create_task(self._connection_loop(), name="mavsdk-connection"))
 
     def _watch(self, stream: Any, fields: Callable[[Any], dict[str, Any]]) -> None:
@@ -200,9 +250,14 @@ class MavsdkLink:
         while True:
             if await self._system.is_connected():
                 now = self._clock()
-                self._publish(replace(
-                    self._vehicle, last_heartbeat_s=now, heartbeats=self._vehicle.heartbeats + 1, is_link_alive=True
-                ))
+                self._publish(
+                    replace(
+                        self._vehicle,
+                        last_heartbeat_s=now,
+                        heartbeats=self._vehicle.heartbeats + 1,
+                        is_link_alive=True,
+                    )
+                )
             elif self._vehicle.is_link_alive and not self.is_link_alive():
                 self._publish(replace(self._vehicle, is_link_alive=False))
             await asyncio.sleep(_POLL_PERIOD_S)
@@ -220,8 +275,12 @@ class MavsdkLink:
             name = getattr(result, "name", str(result))
             if name == "TIMEOUT":
                 self._counts["command_timeouts"] += 1
-                raise CommandTimeoutError(f"{what}: MAVSDK timed out waiting for the vehicle") from exc
-            raise CommandRejectedError(what, int(result) if result is not None else -1, name) from exc
+                raise CommandTimeoutError(
+                    f"{what}: MAVSDK timed out waiting for the vehicle"
+                ) from exc
+            raise CommandRejectedError(
+                what, int(result) if result is not None else -1, name
+            ) from exc
 
     async def arm(self) -> None:
         await self._call("arm", self.action.arm)
@@ -255,7 +314,9 @@ class MavsdkLink:
     async def read_param(self, name: str) -> float:
         """A float parameter, or an integer one when PX4 reports it as such."""
         try:
-            return float(await self._call(f"parameter {name}", lambda: self.param.get_param_float(name)))
+            return float(
+                await self._call(f"parameter {name}", lambda: self.param.get_param_float(name))
+            )
         except CommandRejectedError as exc:
             if exc.result_name != "WRONG_TYPE":
                 raise
@@ -300,11 +361,25 @@ class MavsdkLink:
 
         from companion.link.modes import position_target_type_mask
 
-        position_target_type_mask(pos_ned_m is not None, vel_ned_m_s is not None, acc_ned_m_s2 is not None, True)
+        position_target_type_mask(
+            pos_ned_m is not None, vel_ned_m_s is not None, acc_ned_m_s2 is not None, True
+        )
         yaw = self._yaw_deg(yaw_rad)
-        pos = PositionNedYaw(*_vector("pos_ned_m", pos_ned_m, 3), yaw) if pos_ned_m is not None else None
-        vel = VelocityNedYaw(*_vector("vel_ned_m_s", vel_ned_m_s, 3), yaw) if vel_ned_m_s is not None else None
-        acc = AccelerationNed(*_vector("acc_ned_m_s2", acc_ned_m_s2, 3)) if acc_ned_m_s2 is not None else None
+        pos = (
+            PositionNedYaw(*_vector("pos_ned_m", pos_ned_m, 3), yaw)
+            if pos_ned_m is not None
+            else None
+        )
+        vel = (
+            VelocityNedYaw(*_vector("vel_ned_m_s", vel_ned_m_s, 3), yaw)
+            if vel_ned_m_s is not None
+            else None
+        )
+        acc = (
+            AccelerationNed(*_vector("acc_ned_m_s2", acc_ned_m_s2, 3))
+            if acc_ned_m_s2 is not None
+            else None
+        )
         o = self.offboard
         if pos is not None and vel is not None and acc is not None:
             return self._fire(lambda: o.set_position_velocity_acceleration_ned(pos, vel, acc))
@@ -334,7 +409,9 @@ class MavsdkLink:
             return self._fire(lambda: self.offboard.set_attitude(attitude))
         if body_rates is None:
             raise ValueError("an attitude setpoint needs a quaternion or body rates")
-        rates = AttitudeRate(*(math.degrees(v) for v in _vector("body_rates", body_rates, 3)), thrust)
+        rates = AttitudeRate(
+            *(math.degrees(v) for v in _vector("body_rates", body_rates, 3)), thrust
+        )
         return self._fire(lambda: self.offboard.set_attitude_rate(rates))
 
     def send_vision_position_estimate(
@@ -348,8 +425,10 @@ class MavsdkLink:
         )
 
         estimate = VisionPositionEstimate(
-            int(usec), PositionBody(*_vector("pos_ned_m", pos_ned_m, 3)),
-            AngleBody(*_vector("rpy_rad", rpy_rad, 3)), Covariance([math.nan]),
+            int(usec),
+            PositionBody(*_vector("pos_ned_m", pos_ned_m, 3)),
+            AngleBody(*_vector("rpy_rad", rpy_rad, 3)),
+            Covariance([math.nan]),
         )
         return self._fire(lambda: self.mocap.set_vision_position_estimate(estimate))
 
@@ -372,12 +451,23 @@ class MavsdkLink:
         )
 
         q = _quaternion(q_wxyz)
-        speed = (math.nan,) * 3 if vel_ned_m_s is None else _ned_to_body(q, _vector("vel_ned_m_s", vel_ned_m_s, 3))
+        speed = (
+            (math.nan,) * 3
+            if vel_ned_m_s is None
+            else _ned_to_body(q, _vector("vel_ned_m_s", vel_ned_m_s, 3))
+        )
         odometry = Odometry(
-            int(usec), Odometry.MavFrame.LOCAL_FRD, PositionBody(*_vector("pos_ned_m", pos_ned_m, 3)),
-            Quaternion(*q), SpeedBody(*speed), AngularVelocityBody(math.nan, math.nan, math.nan),
-            Covariance([math.nan]), Covariance([math.nan]), int(reset_counter) & 0xFF,
-            Odometry.MavEstimatorType.VISION, 0,
+            int(usec),
+            Odometry.MavFrame.LOCAL_FRD,
+            PositionBody(*_vector("pos_ned_m", pos_ned_m, 3)),
+            Quaternion(*q),
+            SpeedBody(*speed),
+            AngularVelocityBody(math.nan, math.nan, math.nan),
+            Covariance([math.nan]),
+            Covariance([math.nan]),
+            int(reset_counter) & 0xFF,
+            Odometry.MavEstimatorType.VISION,
+            0,
         )
         return self._fire(lambda: self.mocap.set_odometry(odometry))
 
@@ -390,4 +480,3 @@ class MavsdkLink:
         if self._mavsdk is not None:
             mavsdk, self._mavsdk = self._mavsdk, None
             await asyncio.wait_for(asyncio.to_thread(mavsdk.destroy), timeout_s)
-

@@ -124,7 +124,9 @@ def set_mode_params(kind: AutopilotKind, mode: FlightMode) -> tuple[float, float
         if mode not in _APM_COMMAND:
             raise ValueError(f"ArduPilot Copter has no commandable mode for {mode.name}")
         return float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(_APM_COMMAND[mode]), 0.0
-    raise ValueError(f"cannot set modes on an autopilot of kind {kind.value!r} (need PX4 or ArduPilot)")
+    raise ValueError(
+        f"cannot set modes on an autopilot of kind {kind.value!r} (need PX4 or ArduPilot)"
+    )
 
 
 # POSITION_TARGET_TYPEMASK bits (SET_POSITION_TARGET_LOCAL_NED)
@@ -155,7 +157,9 @@ def position_target_type_mask(has_pos: bool, has_vel: bool, has_acc: bool, has_y
         (True, True, True),
     }
     if combo not in accepted:
-        given = [n for n, h in zip(("position", "velocity", "acceleration"), combo, strict=True) if h]
+        given = [
+            n for n, h in zip(("position", "velocity", "acceleration"), combo, strict=True) if h
+        ]
         raise ValueError(
             f"setpoint with {' + '.join(given) or 'nothing'} is not a combination PX4 accepts "
             "(position; velocity; acceleration; position+velocity; position+velocity+acceleration)"

@@ -77,19 +77,33 @@ class SetpointEncoder:
         ignores yaw; yaw rate is always ignored.
         """
         mask = modes.position_target_type_mask(
-            pos_ned_m is not None, vel_ned_m_s is not None, acc_ned_m_s2 is not None, yaw_rad is not None
+            pos_ned_m is not None,
+            vel_ned_m_s is not None,
+            acc_ned_m_s2 is not None,
+            yaw_rad is not None,
         )
         pos = _vector("pos_ned_m", pos_ned_m, 3) if pos_ned_m is not None else (0.0, 0.0, 0.0)
         vel = _vector("vel_ned_m_s", vel_ned_m_s, 3) if vel_ned_m_s is not None else (0.0, 0.0, 0.0)
-        acc = _vector("acc_ned_m_s2", acc_ned_m_s2, 3) if acc_ned_m_s2 is not None else (0.0, 0.0, 0.0)
+        acc = (
+            _vector("acc_ned_m_s2", acc_ned_m_s2, 3)
+            if acc_ned_m_s2 is not None
+            else (0.0, 0.0, 0.0)
+        )
         yaw = 0.0
         if yaw_rad is not None:
             yaw = float(yaw_rad)
             if not math.isfinite(yaw):
                 raise ValueError(f"yaw_rad must be finite, got {yaw_rad!r}")
         msg = self._mav.set_position_target_local_ned_encode(
-            _boot_ms(time_boot_ms), *self._target(), MAV_FRAME_LOCAL_NED, mask,
-            *pos, *vel, *acc, yaw, 0.0,
+            _boot_ms(time_boot_ms),
+            *self._target(),
+            MAV_FRAME_LOCAL_NED,
+            mask,
+            *pos,
+            *vel,
+            *acc,
+            yaw,
+            0.0,
         )
         return self._send_msg(msg)
 
@@ -146,8 +160,19 @@ class SetpointEncoder:
             vel = _vector("vel_ned_m_s", vel_ned_m_s, 3)
             child = MAV_FRAME_LOCAL_FRD
         msg = self._mav.odometry_encode(
-            int(usec), MAV_FRAME_LOCAL_FRD, child, *pos, list(q), *vel, _NAN, _NAN, _NAN,
-            _UNKNOWN_COVARIANCE_21, _UNKNOWN_COVARIANCE_21, int(reset_counter) & 0xFF,
-            MAV_ESTIMATOR_TYPE_VISION, 0,
+            int(usec),
+            MAV_FRAME_LOCAL_FRD,
+            child,
+            *pos,
+            list(q),
+            *vel,
+            _NAN,
+            _NAN,
+            _NAN,
+            _UNKNOWN_COVARIANCE_21,
+            _UNKNOWN_COVARIANCE_21,
+            int(reset_counter) & 0xFF,
+            MAV_ESTIMATOR_TYPE_VISION,
+            0,
         )
         return self._send_msg(msg)

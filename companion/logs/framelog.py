@@ -71,10 +71,16 @@ class FrameLogWriter:
         queue_rows: int = 8192,
     ) -> None:
         names = list(columns)
-        if not names or len(set(names)) != len(names) or not all(isinstance(c, str) and c for c in names):
+        if (
+            not names
+            or len(set(names)) != len(names)
+            or not all(isinstance(c, str) and c for c in names)
+        ):
             raise ValueError("frame log columns must be unique non-empty strings")
         if not 0.0 < block_period_s <= 0.1:
-            raise ValueError(f"frame log block period must be in (0, 0.1] s, got {block_period_s!r}")
+            raise ValueError(
+                f"frame log block period must be in (0, 0.1] s, got {block_period_s!r}"
+            )
         self.path = Path(path)
         self.columns = tuple(names)
         self._column_set = frozenset(names)
@@ -95,10 +101,14 @@ class FrameLogWriter:
         if self._thread is not None:
             return self
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        header = json.dumps({"columns": list(self.columns), "meta": self.meta}, sort_keys=True).encode()
+        header = json.dumps(
+            {"columns": list(self.columns), "meta": self.meta}, sort_keys=True
+        ).encode()
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         os.write(self._fd, MAGIC + _U32.pack(len(header)) + header + _U32.pack(zlib.crc32(header)))
-        self._thread = threading.Thread(target=self._run, name=f"framelog:{self.path.name}", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, name=f"framelog:{self.path.name}", daemon=True
+        )
         self._thread.start()
         return self
 
@@ -151,7 +161,10 @@ class FrameLogWriter:
             chunk = rows[start : start + self.max_block_rows]
             table = np.asarray(chunk, dtype="<f8")
             payload = np.ascontiguousarray(table.T).tobytes()
-            block = _BLOCK.pack(BLOCK_MAGIC, len(chunk), len(self.columns), zlib.crc32(payload)) + payload
+            block = (
+                _BLOCK.pack(BLOCK_MAGIC, len(chunk), len(self.columns), zlib.crc32(payload))
+                + payload
+            )
             try:
                 view = memoryview(block)
                 while view:
@@ -219,7 +232,11 @@ def read_framelog(path: Path | str) -> FrameLog:
     pos += 4
     header = data[pos : pos + n]
     pos += n
-    if len(header) != n or len(data) < pos + 4 or _U32.unpack_from(data, pos)[0] != zlib.crc32(header):
+    if (
+        len(header) != n
+        or len(data) < pos + 4
+        or _U32.unpack_from(data, pos)[0] != zlib.crc32(header)
+    ):
         raise FrameLogError(f"{path}: the header is torn or corrupt")
     pos += 4
     info = json.loads(header)
@@ -231,7 +248,12 @@ def read_framelog(path: Path | str) -> FrameLog:
         size = rows * cols * 8
         start = pos + _BLOCK.size
         payload = data[start : start + size]
-        if magic != BLOCK_MAGIC or cols != len(names) or len(payload) != size or zlib.crc32(payload) != crc:
+        if (
+            magic != BLOCK_MAGIC
+            or cols != len(names)
+            or len(payload) != size
+            or zlib.crc32(payload) != crc
+        ):
             break
         parts.append(np.frombuffer(payload, dtype="<f8").reshape(cols, rows))
         blocks += 1

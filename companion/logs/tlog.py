@@ -56,7 +56,9 @@ class TlogWriter:
             return self
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
-        self._thread = threading.Thread(target=self._run, name=f"tlog:{self.path.name}", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, name=f"tlog:{self.path.name}", daemon=True
+        )
         self._thread.start()
         return self
 

@@ -25,7 +25,9 @@ def axis_matrix(spec: str | Sequence[Sequence[float]]) -> Mat:
     """The rotation for ``"y_up"``, ``"z_up"``, ``"ned"`` or an explicit 3x3 matrix (rows)."""
     if isinstance(spec, str):
         if spec not in NAMED_AXES:
-            raise ValueError(f"mocap axes must be one of {sorted(NAMED_AXES)} or a 3x3 matrix, got {spec!r}")
+            raise ValueError(
+                f"mocap axes must be one of {sorted(NAMED_AXES)} or a 3x3 matrix, got {spec!r}"
+            )
         return NAMED_AXES[spec].copy()
     matrix = np.asarray(spec, dtype=np.float64)
     if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
@@ -70,7 +72,11 @@ class PoseConverter:
     ) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         (a, b, c), (d, e, f), (g, h, i) = self._r
         x, y, z = pos_m
-        pos = (scale * (a * x + b * y + c * z), scale * (d * x + e * y + f * z), scale * (g * x + h * y + i * z))
+        pos = (
+            scale * (a * x + b * y + c * z),
+            scale * (d * x + e * y + f * z),
+            scale * (g * x + h * y + i * z),
+        )
         qx, qy, qz, qw = q_xyzw
         vx, vy, vz = a * qx + b * qy + c * qz, d * qx + e * qy + f * qz, g * qx + h * qy + i * qz
         norm = math.sqrt(qw * qw + vx * vx + vy * vy + vz * vz)

@@ -33,8 +33,15 @@ from companion.mocap.frames import MocapFrame, MocapStats, RigidBodyPose, frozen
 log = logging.getLogger(__name__)
 
 KNOWN_KINDS = (
-    "vicon", "optitrack", "optitrack_closed_source", "qualisys", "vrpn", "nokov",
-    "motionanalysis", "fzmotion", "mock",
+    "vicon",
+    "optitrack",
+    "optitrack_closed_source",
+    "qualisys",
+    "vrpn",
+    "nokov",
+    "motionanalysis",
+    "fzmotion",
+    "mock",
 )
 RawBodies = dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]]
 
@@ -59,7 +66,9 @@ class MotionCaptureAdapterConfig:
 
     def __post_init__(self) -> None:
         if self.kind not in KNOWN_KINDS:
-            raise ValueError(f"mocap.kind must be one of {', '.join(KNOWN_KINDS)}, got {self.kind!r}")
+            raise ValueError(
+                f"mocap.kind must be one of {', '.join(KNOWN_KINDS)}, got {self.kind!r}"
+            )
         for name in ("units_scale", "connect_timeout_s", "stale_timeout_s"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
@@ -83,7 +92,10 @@ def _read_bodies(mc: Any) -> RawBodies:
     for name, body in mc.rigidBodies.items():
         p = body.position
         r = body.rotation
-        out[str(name)] = ((float(p[0]), float(p[1]), float(p[2])), (float(r.x), float(r.y), float(r.z), float(r.w)))
+        out[str(name)] = (
+            (float(p[0]), float(p[1]), float(p[2])),
+            (float(r.x), float(r.y), float(r.z), float(r.w)),
+        )
     return out
 
 
@@ -118,7 +130,9 @@ class MotionCaptureAdapter:
         self._loop = asyncio.get_running_loop()
         async with asyncio.timeout(self.config.connect_timeout_s):
             mc = await asyncio.to_thread(module.connect, self.config.kind, options)
-        self._thread = threading.Thread(target=self._run, args=(mc,), name="motioncapture", daemon=True)
+        self._thread = threading.Thread(
+            target=self._run, args=(mc,), name="motioncapture", daemon=True
+        )
         self._thread.start()
         self._watch = asyncio.create_task(self._stale_loop(), name="motioncapture-staleness")
 
@@ -154,7 +168,11 @@ class MotionCaptureAdapter:
         now = self._clock()
         number = self._counts["frames"] + 1
         frame = MocapFrame(
-            number, now, now, self._pose(bodies, self.config.drone), self._pose(bodies, self.config.load)
+            number,
+            now,
+            now,
+            self._pose(bodies, self.config.drone),
+            self._pose(bodies, self.config.load),
         )
         self._counts["frames"] = number
         self._is_stale = False
@@ -189,4 +207,7 @@ class MotionCaptureAdapter:
         if thread is not None:
             await asyncio.to_thread(thread.join, timeout_s)
             if thread.is_alive():
-                log.warning("motioncapture reader still blocked after %.1f s; left as a daemon thread", timeout_s)
+                log.warning(
+                    "motioncapture reader still blocked after %.1f s; left as a daemon thread",
+                    timeout_s,
+                )

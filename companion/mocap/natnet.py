@@ -80,12 +80,20 @@ class NatNetClientConfig:
             port = getattr(self, name)
             if not (isinstance(port, int) and 0 <= port <= 65535):
                 raise ValueError(f"mocap.{name} must be an integer in 0..65535, got {port!r}")
-        for name in ("units_scale", "connect_timeout_s", "request_period_s", "keepalive_period_s", "stale_timeout_s"):
+        for name in (
+            "units_scale",
+            "connect_timeout_s",
+            "request_period_s",
+            "keepalive_period_s",
+            "stale_timeout_s",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"mocap.{name} must be a positive number, got {value!r}")
         if self.load is not None and self.load_marker_set is not None:
-            raise ValueError("mocap: give the load as a rigid body (load) or a marker set (load_marker_set), not both")
+            raise ValueError(
+                "mocap: give the load as a rigid body (load) or a marker set (load_marker_set), not both"
+            )
         axis_matrix(self.axes)  # validates
 
 
@@ -189,7 +197,9 @@ class NatNetClient:
 
     def _send_command(self, data: bytes) -> None:
         if self._command is not None and self._command.transport is not None:
-            self._command.transport.sendto(data, (self.config.server_host, self.config.command_port))
+            self._command.transport.sendto(
+                data, (self.config.server_host, self.config.command_port)
+            )
 
     async def close(self, timeout_s: float = 1.0) -> None:
         """Stop the tasks and close both sockets (bounded)."""
@@ -326,8 +336,12 @@ class NatNetClient:
                 pos, q = self._converter.convert(body.pos_m, body.q_xyzw, scale)
                 finite = math.isfinite(pos[0]) and math.isfinite(pos[1]) and math.isfinite(pos[2])
                 return RigidBodyPose(
-                    rb_id, self.model_defs.rigid_bodies.get(rb_id, str(rb_id)), _frozen_tuple(pos),
-                    _frozen_tuple(q), body.tracking_valid and finite, scale * body.mean_error_m,
+                    rb_id,
+                    self.model_defs.rigid_bodies.get(rb_id, str(rb_id)),
+                    _frozen_tuple(pos),
+                    _frozen_tuple(q),
+                    body.tracking_valid and finite,
+                    scale * body.mean_error_m,
                 )
         return None
 
@@ -350,4 +364,3 @@ class NatNetClient:
         centroid = np.full(3, np.nan) if len(ned) == 0 else ned.mean(axis=0)
         pose = RigidBodyPose(-1, name, frozen(centroid), _IDENTITY_Q, len(ned) > 0, math.nan)
         return pose, markers
-

@@ -123,7 +123,9 @@ def split_message(datagram: bytes) -> tuple[int, memoryview]:
     message_id, size = _HEADER.unpack_from(datagram, 0)
     payload = memoryview(datagram)[_HEADER.size :]
     if size > len(payload) and message_id != NAT_FRAMEOFDATA:
-        raise NatNetParseError(f"message {message_id} declares {size} bytes, {len(payload)} arrived")
+        raise NatNetParseError(
+            f"message {message_id} declares {size} bytes, {len(payload)} arrived"
+        )
     if size <= len(payload):
         payload = payload[:size]
     return message_id, payload
@@ -144,7 +146,9 @@ class _Reader:
         try:
             out = fmt.unpack_from(self.buf, self.pos)
         except struct.error:
-            raise NatNetParseError(f"truncated at byte {self.pos}: need {fmt.size}, have {self.left()}") from None
+            raise NatNetParseError(
+                f"truncated at byte {self.pos}: need {fmt.size}, have {self.left()}"
+            ) from None
         self.pos += fmt.size
         return out
 
@@ -226,7 +230,9 @@ def parse_model_def(payload: memoryview | bytes, version: Version) -> ModelDefs:
         if sized:
             size = r.i32()
             if size < 0 or size > r.left():
-                raise NatNetParseError(f"dataset size {size} does not fit the {r.left()} bytes left")
+                raise NatNetParseError(
+                    f"dataset size {size} does not fit the {r.left()} bytes left"
+                )
             end = r.pos + size
         if kind == DATASET_MARKERSET:
             sets.append(r.cstring())
@@ -293,7 +299,9 @@ def parse_frame(payload: memoryview | bytes, version: Version) -> RawFrame:
     size = n * _RIGID_BODY.size
     bodies = [
         RawRigidBody(rb_id, (x, y, z), (qx, qy, qz, qw), err, bool(params & 0x01))
-        for rb_id, x, y, z, qx, qy, qz, qw, err, params in _RIGID_BODY.iter_unpack(r.buf[r.pos : r.pos + size])
+        for rb_id, x, y, z, qx, qy, qz, qw, err, params in _RIGID_BODY.iter_unpack(
+            r.buf[r.pos : r.pos + size]
+        )
     ]
     r.pos = r.pos + size if end is None else end
     n, end = _section(r, sized, 8, "skeleton")

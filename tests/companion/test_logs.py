@@ -52,7 +52,9 @@ async def test_tlog_records_link_traffic_both_ways(tmp_path: Path) -> None:
     )
     peer = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     loop = asyncio.get_running_loop()
-    transport, _ = await loop.create_datagram_endpoint(asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0))
+    transport, _ = await loop.create_datagram_endpoint(
+        asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0)
+    )
     try:
         for _ in range(3):
             transport.sendto(peer.heartbeat_encode(2, 12, 1, 0, 4).pack(peer), link.local_address)
@@ -72,8 +74,17 @@ async def test_tlog_records_link_traffic_both_ways(tmp_path: Path) -> None:
     assert all(abs(t - time.time()) < 60 for t in stamps) and stamps == sorted(stamps)
     assert tlog.stats.records == len(messages) and tlog.stats.dropped == 0
     dump = subprocess.run(
-        [sys.executable, str(REPO / ".venv/bin/mavlogdump.py"), "--types", "SET_POSITION_TARGET_LOCAL_NED", str(path)],
-        capture_output=True, text=True, timeout=60, check=True,
+        [
+            sys.executable,
+            str(REPO / ".venv/bin/mavlogdump.py"),
+            "--types",
+            "SET_POSITION_TARGET_LOCAL_NED",
+            str(path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
     )
     assert "SET_POSITION_TARGET_LOCAL_NED" in dump.stdout and "x : 1.0" in dump.stdout
 
@@ -97,7 +108,9 @@ def test_framelog_round_trip_and_schema(tmp_path: Path) -> None:
     columns = ["time_s", "frame", "theta_rad", "u_nd"]
     with FrameLogWriter(path, columns, meta={"policy": "nominal"}) as log:
         for i in range(1000):
-            assert log.write({"time_s": i * 0.004, "frame": i, "theta_rad": math.sin(i / 50), "u_nd": i % 7})
+            assert log.write(
+                {"time_s": i * 0.004, "frame": i, "theta_rad": math.sin(i / 50), "u_nd": i % 7}
+            )
         assert log.write({"time_s": 4.0})  # missing columns are NaN
         with pytest.raises(ValueError, match="outside the schema"):
             log.write({"time_s": 1.0, "bogus": 2.0})
@@ -105,7 +118,9 @@ def test_framelog_round_trip_and_schema(tmp_path: Path) -> None:
             log.write({"time_s": 1.0, "u_nd": "fast"})  # type: ignore[dict-item]
     assert log.stats.rows == 1001 and log.stats.dropped == 0
     back = read_framelog(path)
-    assert back.meta == {"policy": "nominal"} and back.names == tuple(columns) and back.torn_bytes == 0
+    assert (
+        back.meta == {"policy": "nominal"} and back.names == tuple(columns) and back.torn_bytes == 0
+    )
     assert back.rows == 1001
     np.testing.assert_array_equal(back.columns["frame"][:1000], np.arange(1000))
     np.testing.assert_allclose(back.columns["theta_rad"][:1000], np.sin(np.arange(1000) / 50))
@@ -203,8 +218,11 @@ def test_sigkill_loses_at_most_100_ms(tmp_path: Path) -> None:
         return kill_s - announced[logged] if logged < len(announced) else 0.0
 
     report = {
-        "frame_loss_window_s": loss_window_s(frames.rows), "tlog_loss_window_s": loss_window_s(len(tlog)),
-        "rows_announced": len(announced), "frame_rows": frames.rows, "tlog_rows": len(tlog),
+        "frame_loss_window_s": loss_window_s(frames.rows),
+        "tlog_loss_window_s": loss_window_s(len(tlog)),
+        "rows_announced": len(announced),
+        "frame_rows": frames.rows,
+        "tlog_rows": len(tlog),
     }
     print(json.dumps(report))
     assert frames.rows >= 100 and len(tlog) >= 100, json.dumps(report)

@@ -508,9 +508,14 @@ async def test_flight_against_sitl_mock() -> None:
     from sitl_mock.mavlink_io import MavlinkConfig
     from sitl_mock.mocap_link import MocapLinkConfig
 
-    link = await MavlinkLink.open(LinkConfig(
-        local_host="127.0.0.1", local_port=0, command_timeout_s=0.5, heartbeat_timeout_s=2.0,
-    ))
+    link = await MavlinkLink.open(
+        LinkConfig(
+            local_host="127.0.0.1",
+            local_port=0,
+            command_timeout_s=0.5,
+            heartbeat_timeout_s=2.0,
+        )
+    )
     options = vehicle_mod.VehicleOptions(
         mavlink=MavlinkConfig(bind_port=0, target_port=link.local_address[1]),
         mocap=MocapLinkConfig(enabled=False),
@@ -544,7 +549,9 @@ async def test_flight_against_sitl_mock() -> None:
             failsafe = await link.wait_status(lambda s: s.mode is not FlightMode.OFFBOARD, 5.0)
             assert failsafe.mode is not FlightMode.OFFBOARD
             await link.land()
-            await link.wait_status(lambda s: s.landed_state is LandedState.ON_GROUND or not s.is_armed, 20.0)
+            await link.wait_status(
+                lambda s: s.landed_state is LandedState.ON_GROUND or not s.is_armed, 20.0
+            )
             assert link.stats.bad_data == 0 and link.stats.command_timeouts == 0
     finally:
         streaming = False
@@ -553,7 +560,12 @@ async def test_flight_against_sitl_mock() -> None:
 
 def test_link_urls() -> None:
     cfg = LinkConfig.from_url("udpin:0.0.0.0:14540", command_retries=1)
-    assert (cfg.mode, cfg.local_host, cfg.local_port, cfg.command_retries) == ("udpin", "0.0.0.0", 14540, 1)
+    assert (cfg.mode, cfg.local_host, cfg.local_port, cfg.command_retries) == (
+        "udpin",
+        "0.0.0.0",
+        14540,
+        1,
+    )
     cfg = LinkConfig.from_url("udpout://10.0.0.5:14580")
     assert (cfg.mode, cfg.remote_host, cfg.remote_port) == ("udpout", "10.0.0.5", 14580)
     for bad in ("tcp:1.2.3.4:5", "udpin:14540", "udpin:host:port"):
@@ -588,7 +600,11 @@ def test_random_datagrams_never_crash_the_protocol(junk: list[bytes], signed: bo
         proto.datagram_received(data, ("127.0.0.1", 9))
     peer = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     if signed:
-        peer.signing.secret_key, peer.signing.sign_outgoing, peer.signing.timestamp = KEY, True, 2**40
+        peer.signing.secret_key, peer.signing.sign_outgoing, peer.signing.timestamp = (
+            KEY,
+            True,
+            2**40,
+        )
     before = len(seen)
     proto.datagram_received(peer.heartbeat_encode(2, 12, 1, 0, 4).pack(peer), ("127.0.0.1", 9))
     assert len(seen) == before + 1 and seen[-1].get_type() == "HEARTBEAT"

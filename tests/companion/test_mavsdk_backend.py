@@ -54,10 +54,16 @@ class Px4Peer(asyncio.DatagramProtocol):
             self.received.append(msg)
             if msg.get_type() == "COMMAND_LONG" and msg.target_system == 1:
                 if msg.command == 400:
-                    self.base_mode = (self.base_mode | 128) if msg.param1 == 1 else (self.base_mode & ~128)
+                    self.base_mode = (
+                        (self.base_mode | 128) if msg.param1 == 1 else (self.base_mode & ~128)
+                    )
                 elif msg.command == 176:
                     self.custom_mode = int(msg.param2) << 16 | int(msg.param3) << 24
-                self.send(self.mav.command_ack_encode(msg.command, 0, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+                self.send(
+                    self.mav.command_ack_encode(
+                        msg.command, 0, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+                    )
+                )
                 self.heartbeat()
 
     def of_type(self, msg_type: str) -> list[Any]:
@@ -118,8 +124,14 @@ def test_signing_key_is_refused(tmp_path: Path) -> None:
 
 
 def test_urls() -> None:
-    assert mavsdk_url(LinkConfig(local_host="127.0.0.1", local_port=14540)) == "udpin://127.0.0.1:14540"
-    assert mavsdk_url(LinkConfig(mode="udpout", remote_host="10.0.0.5", remote_port=14580)) == "udpout://10.0.0.5:14580"
+    assert (
+        mavsdk_url(LinkConfig(local_host="127.0.0.1", local_port=14540))
+        == "udpin://127.0.0.1:14540"
+    )
+    assert (
+        mavsdk_url(LinkConfig(mode="udpout", remote_host="10.0.0.5", remote_port=14580))
+        == "udpout://10.0.0.5:14580"
+    )
 
 
 async def test_mavsdk_backend_flies_sitl_mock() -> None:
@@ -136,7 +148,9 @@ async def test_mavsdk_backend_flies_sitl_mock() -> None:
         clock=ClockConfig(mode=ClockMode.REALTIME, speed_factor=4.0),
     )
     async with vehicle_mod.MockVehicle.start(options):
-        link = await MavsdkLink.open(LinkConfig(local_host="127.0.0.1", local_port=port), timeout_s=5.0)
+        link = await MavsdkLink.open(
+            LinkConfig(local_host="127.0.0.1", local_port=port), timeout_s=5.0
+        )
         streaming = True
 
         async def stream() -> None:

@@ -71,7 +71,8 @@ def pack_frame(version: tuple[int, int], number: int, scene: Scene, timestamp_s:
     out = struct.pack("<i", number) + section(version, len(scene.marker_sets), sets)
     out += section(version, 1, struct.pack("<3f", 9.0, 9.0, 9.0))  # legacy unlabeled marker
     rbs = b"".join(
-        struct.pack("<i3f4ffh", b.id, *b.pos, *b.q_xyzw, b.error, 1 if b.tracked else 0) for b in scene.bodies
+        struct.pack("<i3f4ffh", b.id, *b.pos, *b.q_xyzw, b.error, 1 if b.tracked else 0)
+        for b in scene.bodies
     )
     out += section(version, len(scene.bodies), rbs)
     bone = struct.pack("<i3f4ffh", 77, 1, 2, 3, 0, 0, 0, 1, 0.0, 1)
@@ -80,7 +81,9 @@ def pack_frame(version: tuple[int, int], number: int, scene: Scene, timestamp_s:
         out += section(version, 1, b"\x01" * 30)  # one asset, opaque to the client
     labeled = struct.pack("<i3ffhf", 65537, 0.1, 0.2, 0.3, 0.014, 0, 0.0002)
     out += section(version, 2, labeled * 2)
-    channels = struct.pack("<ii", 7, 2) + struct.pack("<i2f", 2, 1.0, 2.0) + struct.pack("<i1f", 1, 3.0)
+    channels = (
+        struct.pack("<ii", 7, 2) + struct.pack("<i2f", 2, 1.0, 2.0) + struct.pack("<i1f", 1, 3.0)
+    )
     out += section(version, 1, channels)  # force plate
     out += section(version, 1, channels)  # device
     out += struct.pack("<II", 0, 0) + struct.pack("<d", timestamp_s)
@@ -97,7 +100,9 @@ def pack_server_info(version: tuple[int, int], data_port: int) -> bytes:
     return wire.encode_message(wire.NAT_SERVERINFO, payload)
 
 
-def pack_model_def(version: tuple[int, int], names: dict[int, str], marker_sets: Sequence[str]) -> bytes:
+def pack_model_def(
+    version: tuple[int, int], names: dict[int, str], marker_sets: Sequence[str]
+) -> bytes:
     items = []
     for name in marker_sets:
         items.append((0, cstr(name) + struct.pack("<i", 2) + cstr("m1") + cstr("m2")))
@@ -119,7 +124,9 @@ def pack_model_def(version: tuple[int, int], names: dict[int, str], marker_sets:
 class FakeMotive(asyncio.DatagramProtocol):
     """Answers NAT_CONNECT and NAT_REQUEST_MODELDEF; the test pushes frames."""
 
-    def __init__(self, version: tuple[int, int], names: dict[int, str], marker_sets: Sequence[str] = ()) -> None:
+    def __init__(
+        self, version: tuple[int, int], names: dict[int, str], marker_sets: Sequence[str] = ()
+    ) -> None:
         self.version = version
         self.names = names
         self.marker_sets = marker_sets
@@ -158,8 +165,13 @@ async def start(
     transport, _ = await loop.create_datagram_endpoint(lambda: server, local_addr=("127.0.0.1", 0))
     port = transport.get_extra_info("sockname")[1]
     defaults: dict[str, Any] = {
-        "server_host": "127.0.0.1", "command_port": port, "local_host": "127.0.0.1", "data_port": 0,
-        "connect_timeout_s": 1.0, "request_period_s": 0.05, "stale_timeout_s": 0.05,
+        "server_host": "127.0.0.1",
+        "command_port": port,
+        "local_host": "127.0.0.1",
+        "data_port": 0,
+        "connect_timeout_s": 1.0,
+        "request_period_s": 0.05,
+        "stale_timeout_s": 0.05,
     }
     defaults.update(config)
     client = NatNetClient(NatNetClientConfig(**defaults))
@@ -181,7 +193,9 @@ async def test_connect_modeldef_and_frames(pair: tuple[NatNetClient, FakeMotive]
     assert client.server_info is not None and client.server_info.app_name == "Motive"
     assert client.model_defs.rigid_bodies == {1: "drone", 2: "load"}
     half = np.sqrt(0.5)
-    scene = Scene([Body(1, (1.0, 2.0, 3.0), (half, 0.0, 0.0, half)), Body(2, (1.0, 0.5, 3.0), tracked=False)])
+    scene = Scene(
+        [Body(1, (1.0, 2.0, 3.0), (half, 0.0, 0.0, half)), Body(2, (1.0, 0.5, 3.0), tracked=False)]
+    )
     seen: list[MocapFrame] = []
     client.on_frame = seen.append
     server.send(pack_frame(server.version, 100, scene, 12.5))  # to the command socket
@@ -235,15 +249,22 @@ async def test_garbage_counted_and_survived(pair: tuple[NatNetClient, FakeMotive
 
 
 async def test_load_as_marker_set_and_rigid_body_by_id() -> None:
-    client, server = await start((4, 1), {3: "quad"}, ["payload"], drone=3, load=None, load_marker_set="payload")
+    client, server = await start(
+        (4, 1), {3: "quad"}, ["payload"], drone=3, load=None, load_marker_set="payload"
+    )
     try:
-        scene = Scene([Body(3, (0.0, 1.0, 0.0))], {"payload": [(1.0, 0.0, 0.0), (3.0, 0.0, 2.0)], "other": [(5, 5, 5)]})
+        scene = Scene(
+            [Body(3, (0.0, 1.0, 0.0))],
+            {"payload": [(1.0, 0.0, 0.0), (3.0, 0.0, 2.0)], "other": [(5, 5, 5)]},
+        )
         server.send(pack_frame((4, 1), 1, scene, 0.0))
         frame = await client.next_frame(1.0)
         assert frame.drone is not None and frame.drone.id == 3 and frame.drone.name == "quad"
         assert frame.load is not None and frame.load.name == "payload" and frame.load.tracking_valid
         np.testing.assert_allclose(frame.load.pos_ned_m, [2.0, 1.0, 0.0], atol=1e-6)
-        np.testing.assert_allclose(frame.load_markers_ned_m, [[1.0, 0.0, 0.0], [3.0, 2.0, 0.0]], atol=1e-6)
+        np.testing.assert_allclose(
+            frame.load_markers_ned_m, [[1.0, 0.0, 0.0], [3.0, 2.0, 0.0]], atol=1e-6
+        )
     finally:
         await client.close()
 
@@ -254,10 +275,16 @@ async def test_no_server_is_a_clear_error() -> None:
     server.answer = False
     transport, _ = await loop.create_datagram_endpoint(lambda: server, local_addr=("127.0.0.1", 0))
     port = transport.get_extra_info("sockname")[1]
-    client = NatNetClient(NatNetClientConfig(
-        server_host="127.0.0.1", command_port=port, local_host="127.0.0.1", data_port=0,
-        connect_timeout_s=0.2, request_period_s=0.05,
-    ))
+    client = NatNetClient(
+        NatNetClientConfig(
+            server_host="127.0.0.1",
+            command_port=port,
+            local_host="127.0.0.1",
+            data_port=0,
+            connect_timeout_s=0.2,
+            request_period_s=0.05,
+        )
+    )
     try:
         with pytest.raises(MocapConnectError, match="no NAT_SERVERINFO"):
             await client.start()
@@ -282,24 +309,30 @@ def test_axis_conversion_keeps_rotation_consistent() -> None:
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
     x, y, z, w = q
-    rot = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    rot = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     qn = quaternion_xyzw_to_ned_wxyz(r, q)
     w2, x2, y2, z2 = qn
-    rot_ned = np.array([
-        [1 - 2 * (y2 * y2 + z2 * z2), 2 * (x2 * y2 - z2 * w2), 2 * (x2 * z2 + y2 * w2)],
-        [2 * (x2 * y2 + z2 * w2), 1 - 2 * (x2 * x2 + z2 * z2), 2 * (y2 * z2 - x2 * w2)],
-        [2 * (x2 * z2 - y2 * w2), 2 * (y2 * z2 + x2 * w2), 1 - 2 * (x2 * x2 + y2 * y2)],
-    ])
+    rot_ned = np.array(
+        [
+            [1 - 2 * (y2 * y2 + z2 * z2), 2 * (x2 * y2 - z2 * w2), 2 * (x2 * z2 + y2 * w2)],
+            [2 * (x2 * y2 + z2 * w2), 1 - 2 * (x2 * x2 + z2 * z2), 2 * (y2 * z2 - x2 * w2)],
+            [2 * (x2 * z2 - y2 * w2), 2 * (y2 * z2 + x2 * w2), 1 - 2 * (x2 * x2 + y2 * y2)],
+        ]
+    )
     np.testing.assert_allclose(rot_ned, r @ rot @ r.T, atol=1e-12)
 
 
 @settings(max_examples=300, deadline=None)
 @given(data=st.binary(max_size=400), version=st.sampled_from([(3, 0), (3, 1), (4, 0), (4, 1)]))
-def test_parsers_never_raise_anything_but_parse_errors(data: bytes, version: tuple[int, int]) -> None:
+def test_parsers_never_raise_anything_but_parse_errors(
+    data: bytes, version: tuple[int, int]
+) -> None:
     for parse in (
         lambda: wire.parse_frame(data, version),
         lambda: wire.parse_model_def(data, version),
@@ -317,7 +350,9 @@ def test_parsers_never_raise_anything_but_parse_errors(data: bytes, version: tup
     flip=st.integers(min_value=0, max_value=400),
     number=st.integers(min_value=0, max_value=2**31 - 1),
 )
-def test_mutated_frames_parse_or_fail_cleanly(version: tuple[int, int], cut: int, flip: int, number: int) -> None:
+def test_mutated_frames_parse_or_fail_cleanly(
+    version: tuple[int, int], cut: int, flip: int, number: int
+) -> None:
     scene = Scene([Body(1, (0.5, 1.0, 1.5))], {"payload": [(1.0, 2.0, 3.0)]})
     packet = bytearray(pack_frame(version, number, scene, 1.0))
     _, payload = wire.split_message(bytes(packet))
@@ -348,7 +383,9 @@ class FakeMotionCapture:
         rot = SimpleNamespace(w=1.0, x=0.0, y=0.0, z=0.0)
         self.rigidBodies = {
             "drone": SimpleNamespace(position=np.array([1.0, 2.0, 3.0]), rotation=rot),
-            "load": SimpleNamespace(position=np.array([1.0, 2.0, 2.0 - 0.001 * self.frames]), rotation=rot),
+            "load": SimpleNamespace(
+                position=np.array([1.0, 2.0, 2.0 - 0.001 * self.frames]), rotation=rot
+            ),
         }
 
 
@@ -357,7 +394,8 @@ async def test_fake_binding_frames_reach_the_loop() -> None:
     module = SimpleNamespace(connect=lambda kind, options: fake)
     seen: list[int] = []
     adapter = MotionCaptureAdapter(
-        MotionCaptureAdapterConfig(kind="vicon", options={"hostname": "10.0.0.2"}), module=module,
+        MotionCaptureAdapterConfig(kind="vicon", options={"hostname": "10.0.0.2"}),
+        module=module,
         on_frame=lambda f: seen.append(f.frame_number),
     )
     await adapter.start()
@@ -366,7 +404,10 @@ async def test_fake_binding_frames_reach_the_loop() -> None:
         second = await adapter.next_frame(2.0)
     finally:
         await adapter.close()
-    assert second.frame_number == first.frame_number + 1 and seen[:2] == [first.frame_number, second.frame_number]
+    assert second.frame_number == first.frame_number + 1 and seen[:2] == [
+        first.frame_number,
+        second.frame_number,
+    ]
     assert first.drone is not None and first.load is not None
     np.testing.assert_allclose(first.drone.pos_ned_m, [1.0, -2.0, -3.0])  # Z-up -> NED
     np.testing.assert_allclose(first.drone.q_wxyz, [1.0, 0.0, 0.0, 0.0])
@@ -391,10 +432,17 @@ def test_adapter_config_errors() -> None:
 
 async def test_real_package_mock_source() -> None:
     pytest.importorskip("motioncapture")
-    adapter = MotionCaptureAdapter(MotionCaptureAdapterConfig(
-        kind="mock", axes="ned", stale_timeout_s=0.2,
-        options={"rigid_bodies": "drone(1.0,2.0,-3.0,1,0,0,0);load(1.0,2.0,-2.0,1,0,0,0)", "frequency": 200},
-    ))
+    adapter = MotionCaptureAdapter(
+        MotionCaptureAdapterConfig(
+            kind="mock",
+            axes="ned",
+            stale_timeout_s=0.2,
+            options={
+                "rigid_bodies": "drone(1.0,2.0,-3.0,1,0,0,0);load(1.0,2.0,-2.0,1,0,0,0)",
+                "frequency": 200,
+            },
+        )
+    )
     await adapter.start()
     try:
         frame = await adapter.next_frame(2.0)
@@ -402,14 +450,18 @@ async def test_real_package_mock_source() -> None:
         await adapter.close()
     assert frame.drone is not None and frame.load is not None
     np.testing.assert_allclose(frame.drone.pos_ned_m, [1.0, 2.0, -3.0], atol=1e-6)
-    np.testing.assert_allclose(frame.load.pos_ned_m - frame.drone.pos_ned_m, [0.0, 0.0, 1.0], atol=1e-6)
+    np.testing.assert_allclose(
+        frame.load.pos_ned_m - frame.drone.pos_ned_m, [0.0, 0.0, 1.0], atol=1e-6
+    )
 
 
 # ---------------------------------------------------------------- against sitl_mock (an independent peer)
 
 
 @pytest.mark.parametrize("natnet_version", [(3, 1), (4, 1)], ids=["natnet3.1", "natnet4.1"])
-async def test_frames_from_sitl_mock_match_its_ground_truth(natnet_version: tuple[int, int]) -> None:
+async def test_frames_from_sitl_mock_match_its_ground_truth(
+    natnet_version: tuple[int, int],
+) -> None:
     """The mock's NatNet emitter (written independently) decodes to its own NED ground truth."""
     vehicle_mod = pytest.importorskip("sitl_mock.vehicle")
     from dataclasses import replace
@@ -423,7 +475,9 @@ async def test_frames_from_sitl_mock_match_its_ground_truth(natnet_version: tupl
         base,
         mocap=replace(base.mocap, natnet_version=(*natnet_version, 0, 0)),
         physics=replace(
-            base.physics, initial_drone_pos_ned_m=(-1.2, -0.7, -1.5), initial_yaw_rad=0.6,
+            base.physics,
+            initial_drone_pos_ned_m=(-1.2, -0.7, -1.5),
+            initial_yaw_rad=0.6,
             initial_load_hanging=True,
         ),
     )
@@ -435,9 +489,15 @@ async def test_frames_from_sitl_mock_match_its_ground_truth(natnet_version: tupl
     )
     async with vehicle_mod.MockVehicle.start(options) as v:
         host, port = v.natnet_command_address
-        client = NatNetClient(NatNetClientConfig(
-            server_host=host, command_port=port, local_host="127.0.0.1", data_port=0, stale_timeout_s=5.0,
-        ))
+        client = NatNetClient(
+            NatNetClientConfig(
+                server_host=host,
+                command_port=port,
+                local_host="127.0.0.1",
+                data_port=0,
+                stale_timeout_s=5.0,
+            )
+        )
         await client.start()
         try:
             assert client.version == natnet_version
