@@ -113,6 +113,9 @@ class Daemon:
         self._last_frame: MocapFrame | None = None
         self._last_frame_vehicle_ms: int | None = None
         self._last_t_s = 0.0
+        self._frame_t_s = 0.0
+        self._synthetic_t_s = 0.0
+        self.phase_history: list[tuple[float, Phase]] = [(0.0, Phase.CONNECT)]
         self._last_output: StepOutput | None = None
         self._mocap_rate_hz = math.nan
         self._stop_deadline: float | None = None
@@ -233,17 +236,31 @@ class Daemon:
             self.link.is_link_alive(), v.is_armed, v.mode is FlightMode.OFFBOARD, landed
         )
 
-    def _synthetic_input(self) -> FrameInput:
-        """A tick without a frame, stamped on the autopilot's clock (else the local one)."""
+    def _synthetic_input(self) -> FrameInput | None:
+        """A tick without a frame, or None when no tick is due.
+
+        Before the first frame: every ``tick_s`` (the setpoint stream starts, and its
+        first setpoint is the lockstep hello). After it, time is the autopilot's: a tick
+        is due once its clock (telemetry ``time_boot_ms``) ran two frame periods past the
+        last frame, stamped mocap time + that; with no fresh telemetry (link down too),
+        once ``max(0.1 s, 2 periods)`` of local time passed without a frame.
+        """
         assert self.link is not None
+        period = self.cfg.mocap.period_s
+        if self._last_frame is None:
+            self._synthetic_t_s += self.tick_s
+            return FrameInput(self._synthetic_t_s, 0, None, None, None, is_synthetic=True)
+        number = self._last_frame.frame_number
         v = self.link.status.value
-        t = self._last_t_s + self.tick_s
-        if v is not None and self._last_frame_vehicle_ms is not None and v.local_time_boot_ms:
-            t = max(
-                t, self._last_t_s + (v.local_time_boot_ms - self._last_frame_vehicle_ms) / 1000.0
-            )
-        number = self._last_frame.frame_number if self._last_frame is not None else 0
-        return FrameInput(t, number, None, None, None, is_synthetic=True)
+        if v is not None and self.link.is_link_alive() and self._last_frame_vehicle_ms is not None:
+            dt = (v.local_time_boot_ms - self._last_frame_vehicle_ms) / 1000.0
+            if dt < 2.0 * period or self._frame_t_s + dt <= self._last_t_s:
+                return None
+            return FrameInput(self._frame_t_s + dt, number, None, None, None, is_synthetic=True)
+        quiet_s = self.clock() - self._last_frame.recv_time_s
+        if quiet_s < max(0.1, 2.0 * period):
+            return None
+        return FrameInput(self._frame_t_s + quiet_s, number, None, None, None, is_synthetic=True)
 
     async def _control_loop(self) -> None:
         assert self.link is not None
@@ -256,10 +273,14 @@ class Daemon:
                 inp = frame_input(frame)
                 arrival = frame.recv_time_s
                 self._last_frame = frame
+                self._frame_t_s = frame.timestamp_s
                 v = link.status.value
                 self._last_frame_vehicle_ms = v.local_time_boot_ms if v is not None else None
             except TimeoutError:
-                inp = self._synthetic_input()
+                tick = self._synthetic_input()
+                if tick is None:
+                    continue
+                inp = tick
                 arrival = self.clock()
                 synthetic = True
                 self.counters["synthetic_ticks"] += 1
@@ -275,6 +296,7 @@ class Daemon:
                 self.latencies_s.append(compute_s)
             self._rows.append((out, inp.frame_number, synthetic, compute_s))
             if out.decision.phase is not before:
+                self.phase_history.append((out.t_s, out.decision.phase))
                 log.info("phase %s -> %s %s", before.value, out.decision.phase.value,
                          out.decision.reason.message if out.decision.reason else "")  # fmt: skip
                 self._phase_changed.set()

@@ -104,6 +104,7 @@ class AbortReason(enum.Enum):
     LEFT_OFFBOARD = "left_offboard"
     VEHICLE_DISARMED = "vehicle_disarmed"
     OPERATOR_STOP = "operator_stop"
+    NO_AUTOPILOT = "no_autopilot"
     PREFLIGHT_FAILED = "preflight_failed"
     ARM_FAILED = "arm_failed"
     TIMEOUT = "timeout"
@@ -126,6 +127,7 @@ _MESSAGES: dict[AbortReason, str] = {
     AbortReason.LEFT_OFFBOARD: "the autopilot left OFFBOARD on its own: not fighting it, holding then landing",
     AbortReason.VEHICLE_DISARMED: "the vehicle disarmed in flight",
     AbortReason.OPERATOR_STOP: "operator stop (signal): holding, then landing",
+    AbortReason.NO_AUTOPILOT: "no autopilot HEARTBEAT (accepted) within the connect timeout: not flying",
     AbortReason.PREFLIGHT_FAILED: "preflight checks failed: not arming",
     AbortReason.ARM_FAILED: "arming or the switch to OFFBOARD failed",
     AbortReason.TIMEOUT: "a phase took too long",
@@ -186,9 +188,14 @@ class SupervisorParams:
     swing_duration_tau: float = 25.0
     hold_s: float = 2.0
     stale_frames_hold: int = 25
+    frame_period_s: float = 0.004
+    """Nominal mocap period: ``stale_frames_hold`` frames are also that many periods of time
+    (ticks without frames each stand for more than one frame)."""
     stale_s_land: float = 1.5
     tilt_breach_rad: float = math.radians(45.0)
     min_cable_confidence: float = 0.5
+    connect_timeout_s: float = 10.0
+    preflight_timeout_s: float = 20.0
     arm_timeout_s: float = 10.0
     takeoff_timeout_s: float = 20.0
     transfer_timeout_s: float = 30.0
@@ -337,7 +344,10 @@ def derive_event(
         lost_s = t - s.last_good_t_s if est.drone_stale_frames else 0.0
         if est.drone_stale_frames and lost_s >= p.stale_s_land:
             return Event.ABORT_LAND, AbortReason.MOCAP_LOST, f"drone untracked for {lost_s:.2f} s"
-        if est.drone_stale_frames >= p.stale_frames_hold and ph in _ACTIVE:
+        stale_hold = est.drone_stale_frames >= p.stale_frames_hold or (
+            est.drone_stale_frames > 0 and lost_s >= p.stale_frames_hold * p.frame_period_s
+        )
+        if stale_hold and ph in _ACTIVE:
             return (
                 Event.ABORT,
                 AbortReason.MOCAP_STALE,
@@ -356,7 +366,11 @@ def derive_event(
             return Event.ABORT, AbortReason.LEFT_OFFBOARD, ""
     # -- progress of the mission
     if ph is Phase.CONNECT:
-        return (Event.LINK_UP, None, "") if obs.link_up else None
+        if obs.link_up:
+            return Event.LINK_UP, None, ""
+        if since > p.connect_timeout_s:
+            return Event.REFUSED, AbortReason.NO_AUTOPILOT, f"waited {since:.1f} s"
+        return None
     if ph is Phase.PREFLIGHT:
         if obs.preflight_ok is False:
             return Event.REFUSED, AbortReason.PREFLIGHT_FAILED, obs.preflight_message
@@ -366,6 +380,9 @@ def derive_event(
             return Event.REFUSED, AbortReason.MASS_RATIO_OUT_OF_RANGE, detail
         if obs.preflight_ok and est.drone_valid and obs.link_up:
             return Event.PREFLIGHT_OK, None, obs.preflight_message
+        if since > p.preflight_timeout_s:
+            why = "no drone pose from motion capture" if not est.drone_valid else "no preflight result"
+            return Event.REFUSED, AbortReason.PREFLIGHT_FAILED, why
         return None
     if ph is Phase.ARM:
         if obs.arm_failed:

@@ -32,10 +32,11 @@ pytestmark = pytest.mark.timeout(180)
 PHYS = PhysicalParams(0.85, 0.062)
 
 
-def lockstep_options(seed: int = 1, **kw: Any) -> VehicleOptions:
+def lockstep_options(seed: int = 1, lockstep_timeout_s: float = 0.5, **kw: Any) -> VehicleOptions:
+    """Lockstep, ephemeral ports; the vehicle free-runs at most 5x real time while unanswered."""
     clock = ClockConfig(
         mode=ClockMode.LOCKSTEP,
-        lockstep_timeout_s=0.5,
+        lockstep_timeout_s=lockstep_timeout_s,
         lockstep_first_timeout_s=10.0,
         free_run_max_rtf=5.0,
     )
@@ -108,11 +109,9 @@ async def test_full_lockstep_flight_reaches_the_target(tmp_path: Path) -> None:
         d, code, trace = await fly(v, cfg, make_runner(tmp_path), tmp_path)
         stats = v.clock_stats
     assert code == 0, d.exit_reason
-    phases = [Phase.CONNECT]
-    for _, ph, _, _ in trace:
-        if ph is not phases[-1]:
-            phases.append(ph)
-    assert phases[phases.index(Phase.TAKEOFF) :] == [
+    phases = [ph for _, ph in d.phase_history]
+    assert phases == [
+        Phase.CONNECT, Phase.PREFLIGHT, Phase.ARM,
         Phase.TAKEOFF, Phase.GO_TO_START, Phase.SETTLE, Phase.SWING, Phase.HOLD, Phase.LAND, Phase.IDLE,
     ]  # fmt: skip
     err = closest_approach(trace, cfg)

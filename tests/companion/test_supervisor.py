@@ -247,6 +247,22 @@ FAILSAFES = [
         Phase.IDLE,
         AbortReason.ARM_FAILED,
     ),
+    (
+        Phase.CONNECT,
+        {"link_up": False, "t": 20.0},
+        Event.REFUSED,
+        Phase.IDLE,
+        AbortReason.NO_AUTOPILOT,
+    ),
+    (
+        Phase.PREFLIGHT,
+        {"stale": 30, "t": 30.0},
+        Event.REFUSED,
+        Phase.IDLE,
+        AbortReason.PREFLIGHT_FAILED,
+    ),
+    # a few ticks without frames that span more than stale_frames_hold periods: hold
+    (Phase.SWING, {"stale": 3, "t": 2.2}, Event.ABORT, Phase.HOLD, AbortReason.MOCAP_STALE),
 ]
 
 
@@ -259,8 +275,10 @@ def test_failsafe(
     reason: AbortReason,
     sup_params: SupervisorParams,
 ) -> None:
+    overrides = dict(overrides)
+    t = float(overrides.pop("t", 2.0))  # type: ignore[arg-type]
     s = in_phase(phase, t=0.0, last_good_t_s=1.99)
-    s, d = supervisor_step(s, obs(2.0, **overrides), sup_params)
+    s, d = supervisor_step(s, obs(t, **overrides), sup_params)
     assert (d.event, d.phase, d.reason) == (event, expected, reason)
     assert s.abort is reason
     if expected is Phase.HOLD:
