@@ -635,3 +635,14 @@ async def test_heartbeat_gate_withholds_heartbeats() -> None:
         await settle(lambda: len(vehicle.of_type("HEARTBEAT")) > count)
     finally:
         await link.close()
+
+
+async def test_request_message_and_interval(px4: tuple[MavlinkLink, FakeVehicle]) -> None:
+    link, vehicle = px4
+    await link.request_message(148)  # AUTOPILOT_VERSION
+    await link.set_message_interval(32, 50.0)  # LOCAL_POSITION_NED at 50 Hz
+    await link.set_message_interval(30, 0.0)  # ATTITUDE off
+    sent = vehicle.of_type("COMMAND_LONG")[-3:]
+    assert (sent[0].command, sent[0].param1) == (512, 148)
+    assert (sent[1].command, sent[1].param1, sent[1].param2) == (511, 32, 20000)
+    assert (sent[2].command, sent[2].param1, sent[2].param2) == (511, 30, -1)
