@@ -364,6 +364,29 @@ def test_mutated_frames_parse_or_fail_cleanly(
         wire.parse_frame(wire.split_message(mutated)[1], version)
 
 
+async def test_multicast_frames() -> None:
+    """Frames sent to the multicast group (Motive's default mode) reach the data socket."""
+    import socket
+
+    group = "239.255.42.99"
+    client, server = await start((4, 1), {1: "drone"}, multicast_group=group)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sender.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+        sender.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+        sender.sendto(
+            pack_frame((4, 1), 9, Scene([Body(1, (0.0, 1.0, 0.0))]), 0.1),
+            (group, client.data_address[1]),
+        )
+        frame = await client.next_frame(2.0)
+        assert frame.frame_number == 9 and frame.drone is not None
+    finally:
+        sender.close()
+        await client.close()
+        assert server.transport is not None
+        server.transport.close()
+
+
 # ---------------------------------------------------------------- motioncapture adapter
 
 
