@@ -5,9 +5,9 @@ Prints ONE JSON object. Three measurements, each simulation seconds per wall sec
 * ``physics_only_rtf``: :class:`SlungLoadPhysics` plus :class:`CascadedController`
   holding a hover, one step per mocap frame (250 Hz), no I/O (target >= 200x);
 * ``vehicle_free_run_rtf``: the whole :class:`MockVehicle` (autopilot, telemetry
-  packed and sent, NatNet frames built and encoded) in LOCKSTEP with no client, so
-  nothing is waited for; ``vehicle_free_run_no_mocap_rtf`` the same without the
-  NatNet emitter;
+  packed and sent, NatNet frames built and encoded), landed and disarmed, in
+  LOCKSTEP with no client, so nothing is waited for;
+  ``vehicle_free_run_no_mocap_rtf`` the same without the NatNet emitter;
 * ``lockstep_client_rtf``: LOCKSTEP with a minimal pymavlink client in another
   process (:class:`sitl_mock.peer.LockstepPeer`) answering every NatNet frame with
   one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x).
