@@ -16,7 +16,7 @@ the streams it sends, between :class:`~sitl_mock.mavlink_io.MavlinkEndpoint`
 * SET_POSITION_TARGET_LOCAL_NED and SET_ATTITUDE_TARGET -> offboard targets;
 * VISION_POSITION_ESTIMATE and ODOMETRY -> external vision (counted, rate);
 * TIMESYNC requests -> replies on the simulation clock; MISSION_REQUEST_LIST
-  -> an empty mission;
+  -> an empty mission, a mission upload (MISSION_COUNT) -> MISSION_ACK UNSUPPORTED;
 * the telemetry streams of :mod:`sitl_mock.telemetry` and STATUSTEXT.
 """
 
@@ -110,6 +110,7 @@ class MavlinkServer:
             "ODOMETRY": self._vision,
             "TIMESYNC": self._timesync,
             "MISSION_REQUEST_LIST": self._mission_list,
+            "MISSION_COUNT": self._mission_upload,
         }
 
     # ------------------------------------------------------------------ sending
@@ -321,6 +322,13 @@ class MavlinkServer:
     def _timesync(self, msg: Any, addr: Address) -> None:
         if msg.tc1 == 0:
             self.send(mavlink.MAVLink_timesync_message(int(self._now_s() * 1e9), msg.ts1))
+
+    def _mission_upload(self, msg: Any, addr: Address) -> None:
+        if self._for_me(msg):  # the mock flies no missions: refuse an upload at once
+            mission_type = getattr(msg, "mission_type", 0)
+            self.send(mavlink.MAVLink_mission_ack_message(
+                msg.get_srcSystem(), msg.get_srcComponent(), mavlink.MAV_MISSION_UNSUPPORTED, mission_type
+            ))
 
     def _mission_list(self, msg: Any, addr: Address) -> None:
         if self._for_me(msg):

@@ -321,3 +321,12 @@ async def test_signing_required(fly: Any) -> None:
         finally:
             unsigned.close()
             signed.close()
+
+
+async def test_missions_empty_and_uploads_refused(vehicle: MockVehicle, client: MavlinkClient) -> None:
+    client.send(mavlink.MAVLink_mission_request_list_message(1, 1, 0))
+    count = await client.wait_message("MISSION_COUNT")
+    assert count.count == 0 and count.target_system == 255
+    client.send(mavlink.MAVLink_mission_count_message(1, 1, 3, 0))
+    ack = await client.wait_message("MISSION_ACK")
+    assert ack.type == mavlink.MAV_MISSION_UNSUPPORTED
