@@ -110,6 +110,13 @@ def _seeded_stdlib_random(rng: np.random.Generator) -> Iterator[None]:
         random.setstate(saved)
 
 
+def _row_key(case: int, row: Array) -> tuple[int, tuple[float, ...]] | None:
+    """Cache key of a ratio row on a case (log ratios to 1e-9), None if not all positive finite."""
+    if not (np.all(np.isfinite(row)) and np.all(row > 0.0)):
+        return None
+    return case, tuple(np.round(np.log(row), 9).tolist())
+
+
 class _Fitness:
     """Evaluates individuals through the cost, caching per (case, coefficient values)."""
 
@@ -149,12 +156,9 @@ class _Fitness:
             keys: list[tuple[int, tuple[float, ...]] | None] = []
             for c in range(len(self.cases)):
                 row = r[c, :n_ctrl]
-                if not (np.all(np.isfinite(row)) and np.all(row > 0.0)):
-                    keys.append(None)
-                    continue
-                new_key = (c, tuple(np.round(np.log(row), 9).tolist()))
+                new_key = _row_key(c, row)
                 keys.append(new_key)
-                if new_key not in self.cache and new_key not in todo:
+                if new_key is not None and new_key not in self.cache and new_key not in todo:
                     todo[new_key] = row
             per_ind.append((r, keys))
         if todo:
@@ -174,7 +178,7 @@ class _Fitness:
                 j, g = self.cache[maybe_key]
                 terms.append(j + w * abs(math.log(g * zeta)))
             cost = float(np.mean(terms))
-            ind.cost = cost  # type: ignore[attr-defined]
+            ind.cost = cost
             ind.fitness.values = (cost + self.settings.size_penalty * ind.size,)
             self.n_evaluated += 1
 
@@ -184,12 +188,8 @@ class _Fitness:
         n_ctrl = self.problem.n_state + 1
         js, gs = [], []
         for c in range(len(self.cases)):
-            row = r[c, :n_ctrl]
-            if not (np.all(np.isfinite(row)) and np.all(row > 0.0)):
-                js.append(FAILED_COST)
-                gs.append(1.0)
-                continue
-            j, g = self.cache[(c, tuple(np.round(np.log(row), 9).tolist()))]
+            key = _row_key(c, r[c, :n_ctrl])
+            j, g = (FAILED_COST, 1.0) if key is None else self.cache[key]
             js.append(j)
             gs.append(g)
         return tuple(js), tuple(gs), tuple(float(z) for z in r[:, -1])
@@ -320,6 +320,5 @@ def _breed(
 def _clone(ind: MultiTree) -> MultiTree:
     out = MultiTree([type(t)(t) for t in ind])
     out.fitness.values = ind.fitness.values if ind.fitness.valid else ()
-    if hasattr(ind, "cost"):
-        out.cost = ind.cost  # type: ignore[attr-defined]
+    out.cost = ind.cost
     return out

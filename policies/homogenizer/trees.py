@@ -18,6 +18,7 @@ with the size penalty of the fitness as the parsimony pressure).
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Callable, Mapping, Sequence
 from functools import partial
@@ -76,6 +77,8 @@ class MultiTree(list[gp.PrimitiveTree]):
     def __init__(self, trees: Sequence[gp.PrimitiveTree] = ()) -> None:
         super().__init__(trees)
         self.fitness = TreeFitness()
+        self.cost = math.inf
+        """Mean homogeneity cost without the size penalty (set by the search)."""
 
     @property
     def size(self) -> int:
