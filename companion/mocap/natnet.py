@@ -138,6 +138,7 @@ class NatNetClient:
         self._counts = {"frames": 0, "gaps": 0, "lost_frames": 0, "malformed": 0, "stale": 0}
         self._last_frame_number: int | None = None
         self._is_stale = False
+        self._modeldef_requested_s = -math.inf
 
     # ---------------------------------------------------------------- lifecycle
     async def start(self) -> None:
@@ -311,6 +312,12 @@ class NatNetClient:
                 if step > 1:
                     self._counts["lost_frames"] += step - 1
         self._last_frame_number = raw.frame_number
+        if (
+            raw.models_changed
+            and recv_s - self._modeldef_requested_s >= self.config.request_period_s
+        ):
+            self._modeldef_requested_s = recv_s
+            self._send_command(wire.encode_message(wire.NAT_REQUEST_MODELDEF))
         frame = self._build_frame(raw, recv_s)
         self._counts["frames"] += 1
         self._is_stale = False

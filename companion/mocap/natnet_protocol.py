@@ -99,6 +99,8 @@ class RawFrame:
     timestamp_s: float
     mid_exposure_ticks: int = 0
     transmit_ticks: int = 0
+    models_changed: bool = False
+    """Frame params bit 1: Motive's tracked-model list changed (re-read NAT_MODELDEF)."""
 
 
 def at_least(version: Version, major: int, minor: int) -> bool:
@@ -331,4 +333,9 @@ def parse_frame(payload: memoryview | bytes, version: Version) -> RawFrame:
         mid = int(r.take(_U64)[0])
         r.skip(8)
         transmit = int(r.take(_U64)[0])
-    return RawFrame(frame_number, marker_sets, tuple(bodies), timestamp_s, mid, transmit)
+    # frame params (best effort: 4.1 puts an 8-byte precision timestamp before them)
+    params_at = r.pos + (8 if sized else 0)
+    changed = False
+    if version[0] >= 3 and version != (4, 0) and params_at + 2 <= r.size:
+        changed = bool(_U16.unpack_from(r.buf, params_at)[0] & 0x02)
+    return RawFrame(frame_number, marker_sets, tuple(bodies), timestamp_s, mid, transmit, changed)

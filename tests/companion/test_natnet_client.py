@@ -63,7 +63,9 @@ class Scene:
     marker_sets: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
 
 
-def pack_frame(version: tuple[int, int], number: int, scene: Scene, timestamp_s: float) -> bytes:
+def pack_frame(
+    version: tuple[int, int], number: int, scene: Scene, timestamp_s: float, params: int = 0
+) -> bytes:
     sets = b"".join(
         cstr(name) + struct.pack("<i", len(ms)) + b"".join(struct.pack("<3f", *m) for m in ms)
         for name, ms in scene.marker_sets.items()
@@ -90,7 +92,7 @@ def pack_frame(version: tuple[int, int], number: int, scene: Scene, timestamp_s:
     out += struct.pack("<QQQ", 1000, 1100, 1200)
     if version >= (4, 1):
         out += struct.pack("<II", 0, 0)  # precision timestamp
-    out += struct.pack("<h", 0) + struct.pack("<i", 0)
+    out += struct.pack("<h", params) + struct.pack("<i", 0)
     return wire.encode_message(wire.NAT_FRAMEOFDATA, out)
 
 
@@ -362,6 +364,25 @@ def test_mutated_frames_parse_or_fail_cleanly(
     mutated = bytes(packet[: max(len(packet) - cut, 0)])
     with contextlib.suppress(wire.NatNetParseError):
         wire.parse_frame(wire.split_message(mutated)[1], version)
+
+
+async def test_models_changed_rereads_model_definitions(
+    pair: tuple[NatNetClient, FakeMotive],
+) -> None:
+    client, server = pair
+    scene = Scene([Body(1, (0.0, 1.0, 0.0)), Body(7, (2.0, 1.0, 0.0))])
+    server.names = {7: "drone", 2: "load"}  # the drone was re-created in Motive with a new id
+    requests = server.requests.count(wire.NAT_REQUEST_MODELDEF)
+    server.send(pack_frame(server.version, 1, scene, 0.0, params=0x02))
+    first = await client.next_frame(1.0)
+    assert first.drone is not None and first.drone.id == 1  # the old map, until MODELDEF answers
+    async with asyncio.timeout(2.0):
+        while client.model_defs.rigid_bodies.get(7) != "drone":
+            await asyncio.sleep(0.01)
+    assert server.requests.count(wire.NAT_REQUEST_MODELDEF) == requests + 1
+    server.send(pack_frame(server.version, 2, scene, 0.004))
+    second = await client.next_frame(1.0)
+    assert second.drone is not None and second.drone.id == 7
 
 
 async def test_multicast_frames() -> None:
