@@ -228,3 +228,30 @@ def test_sigkill_loses_at_most_100_ms(tmp_path: Path) -> None:
     assert frames.rows >= 100 and len(tlog) >= 100, json.dumps(report)
     assert report["frame_loss_window_s"] <= 0.1, json.dumps(report)
     assert report["tlog_loss_window_s"] <= 0.1, json.dumps(report)
+
+
+async def test_tlog_of_a_signed_link_reads_back(tmp_path: Path) -> None:
+    key = tmp_path / "signing.key"
+    key.write_bytes(bytes(range(32)))
+    key.chmod(0o600)
+    path = tmp_path / "signed.tlog"
+    tlog = TlogWriter(path).start()
+    sink = await asyncio.get_running_loop().create_datagram_endpoint(
+        asyncio.DatagramProtocol, local_addr=("127.0.0.1", 0)
+    )
+    port = sink[0].get_extra_info("sockname")[1]
+    link = await MavlinkLink.open(
+        LinkConfig(mode="udpout", local_host="127.0.0.1", remote_port=port, signing_key_file=key),
+        tlog=tlog,
+    )
+    try:
+        for i in range(5):
+            assert link.send_position_target_local_ned(i, vel_ned_m_s=(0.1 * i, 0.0, 0.0))
+    finally:
+        await link.close()
+        sink[0].close()
+        await tlog.aclose()
+    types = [t for _, t in read_tlog(path)]
+    assert types.count("SET_POSITION_TARGET_LOCAL_NED") == 5
+    raw = path.read_bytes()
+    assert raw[8] == 0xFD and raw[10] & 0x01  # MAVLink 2, signed (incompat flag)
