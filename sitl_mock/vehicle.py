@@ -176,6 +176,7 @@ class MockVehicle:
         self._step_done = asyncio.Event()
         self._step_request = asyncio.Event()
         self._frame_listeners: list[Callable[[int, PhysicsState], None]] = []
+        self.error: Exception | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -216,15 +217,21 @@ class MockVehicle:
         self._stop.set()
         self._step_done.set()
         self._step_request.set()
-        if self._task is not None:
-            self._task.cancel()
+        task, self._task = self._task, None
+        if task is not None:
+            task.cancel()
             with contextlib.suppress(asyncio.CancelledError, TimeoutError):
                 async with asyncio.timeout(2.0):
-                    await self._task
-            self._task = None
+                    await task
         if self._endpoint is not None:
             self._endpoint.close()
         self._mocap.close()
+        if self.error is not None:
+            raise RuntimeError(f"the simulation loop failed at t = {self.sim_time_s:.3f} s") from self.error
+
+    def _check_alive(self) -> None:
+        if self.error is not None:
+            raise RuntimeError(f"the simulation loop failed at t = {self.sim_time_s:.3f} s") from self.error
 
     # ------------------------------------------------------------------ public state
 
@@ -285,6 +292,7 @@ class MockVehicle:
         """STEPPED clock: advance exactly ``n_frames`` frames (bounded in wall time)."""
         if self.options.clock.mode != ClockMode.STEPPED:
             raise RuntimeError("step() needs ClockMode.STEPPED")
+        self._check_alive()
         if n_frames <= 0:
             return
         await asyncio.sleep(0)
@@ -294,6 +302,7 @@ class MockVehicle:
         async with asyncio.timeout(timeout_s):
             await self._step_done.wait()
         await asyncio.sleep(0)  # let readers of the last frame's datagrams run before the caller
+        self._check_alive()
 
     async def run_for(self, sim_s: float, timeout_s: float = 30.0) -> None:
         """STEPPED clock: advance ``sim_s`` seconds of simulation time."""
@@ -304,6 +313,7 @@ class MockVehicle:
         try:
             async with asyncio.timeout(timeout_s):
                 while not predicate(self):
+                    self._check_alive()
                     await asyncio.sleep(0.002)
         except TimeoutError:
             return False
@@ -377,6 +387,16 @@ class MockVehicle:
         return self._state
 
     async def _run(self) -> None:
+        try:
+            await self._loop()
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:  # a bug in the simulation: keep it for the caller, log it, stop
+            self.error = exc
+            self.events.add(self.sim_time_s, EventKind.FAULT, "simulation_error", repr(exc))
+            self._step_done.set()
+
+    async def _loop(self) -> None:
         assert self._pacer is not None
         pacer = self._pacer
         stepped = self.options.clock.mode == ClockMode.STEPPED

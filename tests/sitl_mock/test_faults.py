@@ -174,3 +174,14 @@ async def test_mocap_frozen_and_dropped(fly: Any) -> None:
         finally:
             loop.remove_reader(sock.fileno())
             sock.close()
+
+
+async def test_a_simulation_error_surfaces_instead_of_hanging(fly: Any) -> None:
+    v = await MockVehicle.launch(fly.options())
+    v.add_frame_listener(lambda k, s: 1 / 0 if k == 3 else None)
+    with pytest.raises(RuntimeError, match="simulation loop failed") as exc:
+        await v.step(5)
+    assert isinstance(exc.value.__cause__, ZeroDivisionError)
+    assert v.events.first(EventKind.FAULT, "simulation_error") is not None
+    with pytest.raises(RuntimeError):
+        await v.close()
