@@ -101,7 +101,8 @@ class MavsdkLink:
         self._status: Latest[VehicleStatus] = Latest(clock)
         self._vehicle = VehicleStatus()
         self._tasks: list[asyncio.Task[Any]] = []
-        self._in_flight = 0
+        self._in_flight = {"offboard": 0, "mocap": 0}
+        self._sends: set[asyncio.Task[None]] = set()
         self._counts = {"tx": 0, "tx_dropped": 0, "tx_errors": 0, "command_timeouts": 0}
         self._mavsdk: Any = None
         self._system: Any = None
@@ -323,11 +324,16 @@ class MavsdkLink:
         return float(await self._call(f"parameter {name}", lambda: self.param.get_param_int(name)))
 
     # ---------------------------------------------------------------- senders
-    def _fire(self, call: Callable[[], Awaitable[Any]]) -> bool:
-        if self._system is None or self._in_flight >= _MAX_IN_FLIGHT:
+    def _fire(self, channel: str, call: Callable[[], Awaitable[Any]]) -> bool:
+        """Schedule one MAVSDK call; drop it (counted) while ``channel`` has two in flight.
+
+        Setpoints (``offboard``) and external vision (``mocap``) have separate budgets, so
+        a slow vision call never costs a setpoint.
+        """
+        if self._system is None or self._in_flight[channel] >= _MAX_IN_FLIGHT:
             self._counts["tx_dropped"] += 1
             return False
-        self._in_flight += 1
+        self._in_flight[channel] += 1
 
         async def run() -> None:
             try:
@@ -336,9 +342,11 @@ class MavsdkLink:
             except Exception:
                 self._counts["tx_errors"] += 1
             finally:
-                self._in_flight -= 1
+                self._in_flight[channel] -= 1
 
-        asyncio.get_running_loop().create_task(run())
+        task = asyncio.get_running_loop().create_task(run())
+        self._sends.add(task)
+        task.add_done_callback(self._sends.discard)
         return True
 
     def _yaw_deg(self, yaw_rad: float | None) -> float:
@@ -382,14 +390,16 @@ class MavsdkLink:
         )
         o = self.offboard
         if pos is not None and vel is not None and acc is not None:
-            return self._fire(lambda: o.set_position_velocity_acceleration_ned(pos, vel, acc))
+            return self._fire(
+                "offboard", lambda: o.set_position_velocity_acceleration_ned(pos, vel, acc)
+            )
         if pos is not None and vel is not None:
-            return self._fire(lambda: o.set_position_velocity_ned(pos, vel))
+            return self._fire("offboard", lambda: o.set_position_velocity_ned(pos, vel))
         if pos is not None:
-            return self._fire(lambda: o.set_position_ned(pos))
+            return self._fire("offboard", lambda: o.set_position_ned(pos))
         if vel is not None:
-            return self._fire(lambda: o.set_velocity_ned(vel))
-        return self._fire(lambda: o.set_acceleration_ned(acc))
+            return self._fire("offboard", lambda: o.set_velocity_ned(vel))
+        return self._fire("offboard", lambda: o.set_acceleration_ned(acc))
 
     def send_attitude_target(
         self,
@@ -406,13 +416,13 @@ class MavsdkLink:
             raise ValueError(f"thrust_nd must be in [0, 1], got {thrust_nd!r}")
         if q_wxyz is not None:
             attitude = Attitude(*_euler_deg(_quaternion(q_wxyz)), thrust)
-            return self._fire(lambda: self.offboard.set_attitude(attitude))
+            return self._fire("offboard", lambda: self.offboard.set_attitude(attitude))
         if body_rates is None:
             raise ValueError("an attitude setpoint needs a quaternion or body rates")
         rates = AttitudeRate(
             *(math.degrees(v) for v in _vector("body_rates", body_rates, 3)), thrust
         )
-        return self._fire(lambda: self.offboard.set_attitude_rate(rates))
+        return self._fire("offboard", lambda: self.offboard.set_attitude_rate(rates))
 
     def send_vision_position_estimate(
         self, usec: int, pos_ned_m: Vec | Sequence[float], rpy_rad: Vec | Sequence[float]
@@ -430,7 +440,7 @@ class MavsdkLink:
             AngleBody(*_vector("rpy_rad", rpy_rad, 3)),
             Covariance([math.nan]),
         )
-        return self._fire(lambda: self.mocap.set_vision_position_estimate(estimate))
+        return self._fire("mocap", lambda: self.mocap.set_vision_position_estimate(estimate))
 
     def send_odometry(
         self,
@@ -469,7 +479,7 @@ class MavsdkLink:
             Odometry.MavEstimatorType.VISION,
             0,
         )
-        return self._fire(lambda: self.mocap.set_odometry(odometry))
+        return self._fire("mocap", lambda: self.mocap.set_odometry(odometry))
 
     async def close(self, timeout_s: float = 2.0) -> None:
         for task in self._tasks:

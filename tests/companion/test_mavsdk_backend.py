@@ -108,6 +108,28 @@ async def test_arm_setpoint_offboard_through_mavsdk(px4: tuple[MavsdkLink, Px4Pe
     await link.set_mode(FlightMode.OFFBOARD)
     await asyncio.wait_for(_until(lambda: link.vehicle.mode is FlightMode.OFFBOARD), 3.0)
     assert [m for m in peer.of_type("COMMAND_LONG") if m.command == 176][-1].param2 == 6
+    # attitude, external vision and odometry go out through MAVSDK too
+    assert link.send_attitude_target(0, (1.0, 0.0, 0.0, 0.0), 0.55)
+    assert link.send_vision_position_estimate(1_000_000, (1.0, 2.0, -1.0), (0.0, 0.0, 0.5))
+    assert link.send_odometry(1_000_001, (1.0, 2.0, -1.0), (1.0, 0.0, 0.0, 0.0), (0.2, 0.0, 0.0))
+
+    def arrived() -> bool:
+        return all(
+            peer.of_type(t) for t in ("SET_ATTITUDE_TARGET", "VISION_POSITION_ESTIMATE", "ODOMETRY")
+        )
+
+    await asyncio.wait_for(_until(arrived), 3.0)
+    att = peer.of_type("SET_ATTITUDE_TARGET")[-1]
+    assert att.thrust == pytest.approx(0.55) and att.q[0] == pytest.approx(1.0)
+    vpe = peer.of_type("VISION_POSITION_ESTIMATE")[-1]
+    assert (vpe.x, vpe.y, vpe.z) == (1.0, 2.0, -1.0) and vpe.yaw == pytest.approx(0.5)
+    odo = peer.of_type("ODOMETRY")[-1]
+    assert odo.frame_id == 20 and odo.vx == pytest.approx(0.2) and odo.x == 1.0
+    assert link.stats.tx_errors == 0
+    # a burst: two setpoints in flight at most, the rest dropped and counted (the loop never waits)
+    dropped = link.stats.tx_dropped
+    sent = [link.send_position_target_local_ned(0, pos_ned_m=(0.0, 0.0, -1.0)) for _ in range(5)]
+    assert sent == [True, True, False, False, False] and link.stats.tx_dropped == dropped + 3
 
 
 async def _until(predicate: Any) -> None:
