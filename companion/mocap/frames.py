@@ -8,6 +8,7 @@ companion's injected clock when the packet arrived.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +49,8 @@ class MocapFrame:
     drone: RigidBodyPose | None
     load: RigidBodyPose | None
     load_markers_ned_m: Vec = field(default_factory=lambda: EMPTY_MARKERS)
+    server_latency_s: float = math.nan
+    """Camera mid-exposure to transmit, on the server's clock (NatNet 3.0+; NaN if unknown)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -359,7 +359,17 @@ class NatNetClient:
         markers = EMPTY_MARKERS
         if cfg.load_marker_set is not None:
             load, markers = self._marker_set_load(raw, cfg.load_marker_set)
-        return MocapFrame(raw.frame_number, raw.timestamp_s, recv_s, drone, load, markers)
+        latency_s = math.nan
+        info = self.server_info
+        if (
+            info is not None
+            and info.clock_frequency_hz > 0
+            and raw.transmit_ticks >= raw.mid_exposure_ticks > 0
+        ):
+            latency_s = (raw.transmit_ticks - raw.mid_exposure_ticks) / info.clock_frequency_hz
+        return MocapFrame(
+            raw.frame_number, raw.timestamp_s, recv_s, drone, load, markers, latency_s
+        )
 
     def _marker_set_load(self, raw: wire.RawFrame, name: str) -> tuple[RigidBodyPose | None, Any]:
         xyz = raw.marker_sets.get(name)

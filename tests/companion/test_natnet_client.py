@@ -203,6 +203,9 @@ async def test_connect_modeldef_and_frames(pair: tuple[NatNetClient, FakeMotive]
     server.send(pack_frame(server.version, 100, scene, 12.5))  # to the command socket
     frame = await client.next_frame(1.0)
     assert frame.frame_number == 100 and frame.timestamp_s == 12.5 and seen == [frame]
+    assert frame.server_latency_s == pytest.approx(
+        200 / 10_000_000
+    )  # (transmit - mid-exposure) ticks
     assert frame.drone is not None and frame.load is not None
     np.testing.assert_allclose(frame.drone.pos_ned_m, [1.0, 3.0, -2.0], atol=1e-6)  # Y-up -> NED
     np.testing.assert_allclose(frame.drone.q_wxyz, [half, half, 0.0, 0.0], atol=1e-6)
