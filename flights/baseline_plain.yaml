@@ -14,7 +14,8 @@ target:
   swing_angle_deg: 45.0
   step_nd: 1.5
   tolerance_m: 0.05
-altitude_m: 1.5
+  distance_m: 1.1
+  height_m: 1.0
 mocap_noise_m: 0.0005
 attitude_lag_s: 0.05
 attitude_delay_s: 0.01

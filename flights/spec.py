@@ -38,6 +38,10 @@ class TargetSpec:
     """Success: the load's closest approach to the target during its first swing."""
     heading_deg: float = 0.0
     """Direction of the swing axis in the horizontal plane, degrees from north."""
+    distance_m: float = 1.1
+    """Horizontal distance of the target from the take-off point, along the heading."""
+    height_m: float = 1.0
+    """Height of the target above the take-off point."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,11 +79,12 @@ class CampaignSpec:
     description: str = ""
     schema_version: int = SCHEMA_VERSION
     vehicle: str = "qdrone"
+    policy_dir: str | None = None
+    """A folder of artifacts to take ``policy`` from instead of the shipped ``policies/zoo``."""
     drone_mass_kg: float = 0.85
     load_masses_kg: tuple[float, ...] = (0.062,)
     setpoint_mode: str = "trajectory"
     target: TargetSpec = field(default_factory=TargetSpec)
-    altitude_m: float = 1.5
     mocap_noise_m: float = 0.0005
     mocap_latency_s: float = 0.0
     mocap_dropout_prob: float = 0.0
@@ -146,6 +151,8 @@ def _target(v: Any) -> TargetSpec:
         step_nd=_num("target.step_nd", d.get("step_nd", t.step_nd), 0.1, 5.0),
         tolerance_m=_num("target.tolerance_m", d.get("tolerance_m", t.tolerance_m), 1e-4, 1.0),
         heading_deg=_num("target.heading_deg", d.get("heading_deg", t.heading_deg), -360.0, 360.0),
+        distance_m=_num("target.distance_m", d.get("distance_m", t.distance_m), -100.0, 100.0),
+        height_m=_num("target.height_m", d.get("height_m", t.height_m), 0.2, 50.0),
     )
 
 
@@ -193,11 +200,11 @@ def parse_campaign(data: Any, source: str = "<campaign>") -> CampaignSpec:
         description=str(d.get("description", "")),
         schema_version=version,
         vehicle=_str("vehicle", d.get("vehicle", base.vehicle)),
+        policy_dir=None if d.get("policy_dir") is None else _str("policy_dir", d["policy_dir"]),
         drone_mass_kg=_num("drone_mass_kg", d.get("drone_mass_kg", base.drone_mass_kg), 0.05, 50.0),
         load_masses_kg=_list("load_masses_kg", d.get("load_masses_kg", list(base.load_masses_kg)), 0.001, 10.0),
         setpoint_mode=_str("setpoint_mode", d.get("setpoint_mode", base.setpoint_mode), ("trajectory", "attitude")),
         target=_target(d.get("target", {})),
-        altitude_m=_num("altitude_m", d.get("altitude_m", base.altitude_m), 0.3, 50.0),
         mocap_noise_m=_num("mocap_noise_m", d.get("mocap_noise_m", base.mocap_noise_m), 0.0, 0.1),
         mocap_latency_s=_num("mocap_latency_s", d.get("mocap_latency_s", base.mocap_latency_s), 0.0, 1.0),
         mocap_dropout_prob=_num("mocap_dropout_prob", d.get("mocap_dropout_prob", 0.0), 0.0, 1.0),
