@@ -43,7 +43,7 @@ def _frozen_tuple(values: tuple[float, ...]) -> np.ndarray:
 
 
 class MocapConnectError(TimeoutError):
-    """The NatNet server did not answer NAT_CONNECT in time."""
+    """The NatNet server did not answer NAT_CONNECT in time, or the data socket cannot open."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -149,7 +149,14 @@ class NatNetClient:
             lambda: _Endpoint(self), local_addr=(cfg.local_host, 0)
         )
         self._command = command
-        data_sock = self._data_socket()
+        try:
+            data_sock = self._data_socket()
+        except OSError as exc:
+            await self.close()
+            raise MocapConnectError(
+                f"cannot open the NatNet data socket on {cfg.local_host}:{cfg.data_port}"
+                f"{' for group ' + cfg.multicast_group if cfg.multicast_group else ''}: {exc.strerror or exc}"
+            ) from exc
         _, data = await loop.create_datagram_endpoint(lambda: _Endpoint(self), sock=data_sock)
         self._data = data
         try:
@@ -175,16 +182,20 @@ class NatNetClient:
     def _data_socket(self) -> socket.socket:
         cfg = self.config
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        sock.setblocking(False)
-        if cfg.multicast_group is not None:
-            sock.bind(("", cfg.data_port))
-            membership = socket.inet_aton(cfg.multicast_group) + socket.inet_aton(
-                "0.0.0.0" if cfg.local_host in ("", "0.0.0.0") else cfg.local_host
-            )
-            sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
-        else:
-            sock.bind((cfg.local_host, cfg.data_port))
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            sock.setblocking(False)
+            if cfg.multicast_group is not None:
+                sock.bind(("", cfg.data_port))
+                membership = socket.inet_aton(cfg.multicast_group) + socket.inet_aton(
+                    "0.0.0.0" if cfg.local_host in ("", "0.0.0.0") else cfg.local_host
+                )
+                sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
+            else:
+                sock.bind((cfg.local_host, cfg.data_port))
+        except OSError:
+            sock.close()
+            raise
         return sock
 
     async def _request_until(self, event: asyncio.Event, message: Callable[[], bytes]) -> None:

@@ -298,6 +298,14 @@ async def test_no_server_is_a_clear_error() -> None:
         transport.close()
 
 
+async def test_unusable_data_socket_is_a_clear_error() -> None:
+    client = NatNetClient(
+        NatNetClientConfig(local_host="127.0.0.1", data_port=0, multicast_group="10.0.0.1")
+    )  # not a multicast group: the membership fails
+    with pytest.raises(MocapConnectError, match="cannot open the NatNet data socket"):
+        await client.start()
+
+
 def test_config_errors() -> None:
     with pytest.raises(ValueError, match="not both"):
         NatNetClientConfig(load="load", load_marker_set="payload")
