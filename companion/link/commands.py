@@ -16,7 +16,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from companion.link.base import CommandRejectedError, CommandTimeoutError
+from companion.link.base import CommandRejectedError, CommandTimeoutError, LinkError
 
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_IN_PROGRESS = 5
@@ -76,12 +76,14 @@ class CommandChannel:
             fut.set_result((float(msg.param_value), int(msg.param_type)))
 
     def cancel_all(self) -> None:
-        """Fail every pending wait (the link is closing)."""
+        """Fail every pending wait with :class:`LinkError` (the link is closing)."""
         if self._ack_waiter is not None and not self._ack_waiter[1].done():
-            self._ack_waiter[1].cancel()
-        for fut in self._param_waiters.values():
+            self._ack_waiter[1].set_exception(
+                LinkError("the link closed while waiting for a COMMAND_ACK")
+            )
+        for name, fut in self._param_waiters.items():
             if not fut.done():
-                fut.cancel()
+                fut.set_exception(LinkError(f"the link closed while waiting for parameter {name}"))
 
     # ---------------------------------------------------------------- exchanges
     async def command_long(

@@ -31,6 +31,7 @@ from companion.link.base import (
     LandedState,
     Link,
     LinkConfig,
+    LinkError,
     NoVehicleError,
     SigningKeyError,
 )
@@ -646,3 +647,15 @@ async def test_request_message_and_interval(px4: tuple[MavlinkLink, FakeVehicle]
     assert (sent[0].command, sent[0].param1) == (512, 148)
     assert (sent[1].command, sent[1].param1, sent[1].param2) == (511, 32, 20000)
     assert (sent[2].command, sent[2].param1, sent[2].param2) == (511, 30, -1)
+
+
+async def test_close_fails_a_pending_command_with_link_error(
+    px4: tuple[MavlinkLink, FakeVehicle],
+) -> None:
+    link, vehicle = px4
+    vehicle.silent = True
+    pending = asyncio.create_task(link.arm())
+    await settle(lambda: bool(vehicle.of_type("COMMAND_LONG")))
+    await link.close()
+    with pytest.raises(LinkError, match="closed while waiting"):
+        await pending
