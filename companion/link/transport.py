@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -115,7 +116,10 @@ class MavlinkDatagramProtocol(asyncio.DatagramProtocol):
             self.counters.tx_no_peer += 1
             return False
         mav = self.mav
-        buf = msg.pack(mav)
+        try:
+            buf = msg.pack(mav)
+        except (struct.error, TypeError, ValueError, OverflowError) as exc:
+            raise ValueError(f"cannot encode {msg.get_type()}: {exc}") from exc
         mav.seq = (mav.seq + 1) % 256
         try:
             transport.sendto(buf, dest)

@@ -659,3 +659,12 @@ async def test_close_fails_a_pending_command_with_link_error(
     await link.close()
     with pytest.raises(LinkError, match="closed while waiting"):
         await pending
+
+
+async def test_unencodable_values_are_a_clear_error(px4: tuple[MavlinkLink, FakeVehicle]) -> None:
+    link, _ = px4
+    with pytest.raises(ValueError, match="cannot encode VISION_POSITION_ESTIMATE"):
+        link.send_vision_position_estimate(-5, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # usec is uint64
+    with pytest.raises(ValueError, match="time_boot_ms"):
+        link.send_position_target_local_ned(2**33, pos_ned_m=(0.0, 0.0, -1.0))
+    assert link.send_position_target_local_ned(1, pos_ned_m=(0.0, 0.0, -1.0))  # still fine after
