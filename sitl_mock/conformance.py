@@ -10,6 +10,8 @@ companion relies on, each with what was measured.
 * ``command_ack``: a COMMAND_ACK that echoes the command and the sender's ids
   (REQUEST_MESSAGE for AUTOPILOT_VERSION), an ACK for SET_MESSAGE_INTERVAL, and
   MAV_RESULT_UNSUPPORTED for a command no autopilot implements;
+* ``capabilities``: AUTOPILOT_VERSION announces MAVLink 2, the offboard setpoint
+  messages and COMMAND_INT;
 * ``offboard_loss_failsafe`` (only with ``allow_arming=True``: it arms and
   lifts the vehicle): stream position setpoints, switch to OFFBOARD, arm, climb,
   stop streaming, and time how long the vehicle stays in OFFBOARD, in the
@@ -132,6 +134,31 @@ async def _check_acks(c: MavlinkClient) -> CheckResult:
     return CheckResult("command_ack", not problems, "; ".join(problems) or "ACKs echo command and ids", measured)
 
 
+REQUIRED_CAPABILITIES = {
+    "MAVLINK2": mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+    "SET_POSITION_TARGET_LOCAL_NED": mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
+    "SET_ATTITUDE_TARGET": mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET,
+    "COMMAND_INT": mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+}
+
+
+async def _check_capabilities(c: MavlinkClient) -> CheckResult:
+    name = "capabilities"
+    av = c.latest.get("AUTOPILOT_VERSION")
+    if av is None:
+        try:
+            waiter = asyncio.ensure_future(c.wait_message("AUTOPILOT_VERSION", timeout_s=2.0))
+            await asyncio.sleep(0)
+            await c.command_long(mavlink.MAV_CMD_REQUEST_MESSAGE, [mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION])
+            av = await waiter
+        except TimeoutError:
+            return CheckResult(name, False, "no AUTOPILOT_VERSION")
+    missing = [k for k, bit in REQUIRED_CAPABILITIES.items() if not av.capabilities & bit]
+    measured = {"capabilities": int(av.capabilities), "flight_sw_version": int(av.flight_sw_version)}
+    detail = f"missing {', '.join(missing)}" if missing else "MAVLink 2, offboard setpoints, COMMAND_INT"
+    return CheckResult(name, not missing, detail, measured)
+
+
 def _vehicle_ms(c: MavlinkClient) -> int | None:
     msg = c.latest.get("LOCAL_POSITION_NED") or c.latest.get("ATTITUDE")
     return None if msg is None else int(msg.time_boot_ms)
@@ -205,6 +232,7 @@ async def check_vehicle(
             hb = client.latest["HEARTBEAT"]
             client.target_system, client.target_component = hb.get_srcSystem(), hb.get_srcComponent()
             checks.append(await _check_acks(client))
+            checks.append(await _check_capabilities(client))
             if allow_arming:
                 checks.append(await _check_offboard_loss(client, climb_m, failsafe_timeout_s))
     finally:

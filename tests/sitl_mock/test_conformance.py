@@ -25,7 +25,7 @@ async def test_mock_passes_conformance() -> None:
         report = await check_vehicle(v.mavlink_address, heartbeat_window_s=2.0, allow_arming=True)
     assert report.passed, report.format()
     by_name = {c.name: c for c in report.checks}
-    assert set(by_name) == {"heartbeat", "command_ack", "offboard_loss_failsafe"}
+    assert set(by_name) == {"heartbeat", "command_ack", "capabilities", "offboard_loss_failsafe"}
     assert 1.0 <= by_name["heartbeat"].measured["rate_hz"] <= 3.0  # 1 Hz of simulation time at 2x
     assert by_name["command_ack"].measured["unknown_command"] == 3
     assert 1.0 <= by_name["offboard_loss_failsafe"].measured["delay_s"] <= 2.5
