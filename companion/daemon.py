@@ -64,8 +64,9 @@ from companion.supervisor import Phase
 
 log = logging.getLogger(__name__)
 
-FRAME_QUEUE = 64
 LATENCY_WINDOW = 2048
+HELLO_PERIOD_S = 0.5
+"""Before the first frame, one setpoint per this period (the stream's start, the lockstep hello)."""
 
 
 class _StopError(Exception):
@@ -85,6 +86,7 @@ class Daemon:
         run_dir: Path | None = None,
         tick_s: float = 0.02,
         install_signal_handlers: bool = False,
+        latency_window: int = LATENCY_WINDOW,
     ) -> None:
         self.cfg = cfg
         self.pipeline = FlightPipeline(cfg, runner, cable)
@@ -94,7 +96,6 @@ class Daemon:
         self.install_signal_handlers = install_signal_handlers
         self.link: MavlinkLink | None = None
         self.mocap: NatNetClient | None = None
-        self._frames: asyncio.Queue[MocapFrame] = asyncio.Queue(maxsize=FRAME_QUEUE)
         self._rows: deque[dict[str, float] | tuple[StepOutput, int, bool, float]] = deque(
             maxlen=8192
         )
@@ -102,11 +103,13 @@ class Daemon:
         self._tlog: TlogWriter | None = None
         self._done = asyncio.Event()
         self._phase_changed = asyncio.Event()
-        self.latencies_s: deque[float] = deque(maxlen=LATENCY_WINDOW)
+        self.latencies_s: deque[float] = deque(maxlen=latency_window)
+        """Arrival (after the NatNet parse) to the setpoint's ``sendto``, per real frame."""
+        self.latency_phases: deque[Phase] = deque(maxlen=latency_window)
         self.counters = {
             "frames": 0,
             "synthetic_ticks": 0,
-            "frame_overflow": 0,
+            "control_errors": 0,
             "send_errors": 0,
             "vision": 0,
         }
@@ -115,6 +118,7 @@ class Daemon:
         self._last_t_s = 0.0
         self._frame_t_s = 0.0
         self._synthetic_t_s = 0.0
+        self._last_tick_wall_s = -math.inf
         self.phase_history: list[tuple[float, Phase]] = [(0.0, Phase.CONNECT)]
         self._last_output: StepOutput | None = None
         self._mocap_rate_hz = math.nan
@@ -217,12 +221,23 @@ class Daemon:
     # ---------------------------------------------------------------- control
 
     def _on_frame(self, frame: MocapFrame) -> None:
+        """The NatNet client's synchronous callback: answer this frame now (lowest latency)."""
+        if self._done.is_set() or self.link is None:
+            return
+        self._last_frame = frame
+        self._frame_t_s = frame.timestamp_s
+        v = self.link.status.value
+        self._last_frame_vehicle_ms = v.local_time_boot_ms if v is not None else None
+        self._guarded(frame_input(frame), frame.recv_time_s, synthetic=False)
+
+    def _guarded(self, inp: FrameInput, arrival_s: float, synthetic: bool) -> None:
         try:
-            self._frames.put_nowait(frame)
-        except asyncio.QueueFull:
-            self._frames.get_nowait()
-            self._frames.put_nowait(frame)
-            self.counters["frame_overflow"] += 1
+            self._process(inp, arrival_s, synthetic)
+        except Exception:  # a bug in the core: stop, and let finally land the vehicle
+            log.exception("control step failed: stopping the daemon")
+            self.counters["control_errors"] += 1
+            self.exit_reason = "internal error in the control step (see the log)"
+            self._done.set()
 
     def _vehicle_view(self) -> VehicleView:
         assert self.link is not None
@@ -239,72 +254,66 @@ class Daemon:
     def _synthetic_input(self) -> FrameInput | None:
         """A tick without a frame, or None when no tick is due.
 
-        Before the first frame: every ``tick_s`` (the setpoint stream starts, and its
-        first setpoint is the lockstep hello). After it, time is the autopilot's: a tick
-        is due once its clock (telemetry ``time_boot_ms``) ran two frame periods past the
-        last frame, stamped mocap time + that; with no fresh telemetry (link down too),
-        once ``max(0.1 s, 2 periods)`` of local time passed without a frame.
+        A lockstep vehicle pairs setpoints with frames by arrival, so an extra setpoint
+        while frames flow would shift every later answer by a frame: ticks are rare.
+        Before the first frame, one every ``HELLO_PERIOD_S`` (the stream's start, and the
+        lockstep hello). After it, on the autopilot's clock (telemetry ``time_boot_ms``):
+        the first once it ran ``stale_frames_hold`` periods (at least 0.1 s) past the last
+        frame, then one per two periods it advances; with no fresh telemetry (the link is
+        down too), the same on the local clock.
         """
         assert self.link is not None
         period = self.cfg.mocap.period_s
+        now = self.clock()
         if self._last_frame is None:
-            self._synthetic_t_s += self.tick_s
+            if now - self._last_tick_wall_s < HELLO_PERIOD_S:
+                return None
+            self._last_tick_wall_s = now
+            self._synthetic_t_s += HELLO_PERIOD_S
             return FrameInput(self._synthetic_t_s, 0, None, None, None, is_synthetic=True)
         number = self._last_frame.frame_number
+        first_after_s = max(0.1, self.cfg.safety.stale_frames_hold * period)
         v = self.link.status.value
         if v is not None and self.link.is_link_alive() and self._last_frame_vehicle_ms is not None:
-            dt = (v.local_time_boot_ms - self._last_frame_vehicle_ms) / 1000.0
-            if dt < 2.0 * period or self._frame_t_s + dt <= self._last_t_s:
-                return None
-            return FrameInput(self._frame_t_s + dt, number, None, None, None, is_synthetic=True)
-        quiet_s = self.clock() - self._last_frame.recv_time_s
-        if quiet_s < max(0.1, 2.0 * period):
+            since_s = (v.local_time_boot_ms - self._last_frame_vehicle_ms) / 1000.0
+        else:
+            since_s = now - self._last_frame.recv_time_s
+        t = self._frame_t_s + since_s
+        if since_s < first_after_s or t < self._last_t_s + 2.0 * period:
             return None
-        return FrameInput(self._frame_t_s + quiet_s, number, None, None, None, is_synthetic=True)
+        return FrameInput(t, number, None, None, None, is_synthetic=True)
 
     async def _control_loop(self) -> None:
-        assert self.link is not None
-        link = self.link
+        """Frames are answered in :meth:`_on_frame`; this task ticks while they are missing."""
         while True:
-            synthetic = False
-            try:
-                async with asyncio.timeout(self.tick_s):
-                    frame = await self._frames.get()
-                inp = frame_input(frame)
-                arrival = frame.recv_time_s
-                self._last_frame = frame
-                self._frame_t_s = frame.timestamp_s
-                v = link.status.value
-                self._last_frame_vehicle_ms = v.local_time_boot_ms if v is not None else None
-            except TimeoutError:
-                tick = self._synthetic_input()
-                if tick is None:
-                    continue
-                inp = tick
-                arrival = self.clock()
-                synthetic = True
+            await asyncio.sleep(self.tick_s)
+            tick = self._synthetic_input()
+            if tick is not None:
                 self.counters["synthetic_ticks"] += 1
-            before = self.pipeline.phase
-            out = self.pipeline.step(inp, self._vehicle_view())
-            self._send(out)
-            compute_s = self.clock() - arrival
-            self.pipeline.finish(inp)
-            self._last_t_s = max(self._last_t_s, inp.t_s)
-            self._last_output = out
-            if not synthetic:
-                self.counters["frames"] += 1
-                self.latencies_s.append(compute_s)
-            self._rows.append((out, inp.frame_number, synthetic, compute_s))
-            if out.decision.phase is not before:
-                self.phase_history.append((out.t_s, out.decision.phase))
-                log.info("phase %s -> %s %s", before.value, out.decision.phase.value,
-                         out.decision.reason.message if out.decision.reason else "")  # fmt: skip
-                self._phase_changed.set()
-            if self._stop_deadline is not None and self.clock() > self._stop_deadline:
-                self.exit_reason = (
-                    "shutdown timeout: exiting with the vehicle in the autopilot's hands"
-                )
-                self._done.set()
+                self._guarded(tick, self.clock(), synthetic=True)
+
+    def _process(self, inp: FrameInput, arrival_s: float, synthetic: bool) -> None:
+        """Estimate -> supervisor -> policy -> setpoint -> send; then the deferred work."""
+        before = self.pipeline.phase
+        out = self.pipeline.step(inp, self._vehicle_view())
+        self._send(out)
+        compute_s = self.clock() - arrival_s
+        self.pipeline.finish(inp)
+        self._last_t_s = max(self._last_t_s, inp.t_s)
+        self._last_output = out
+        if not synthetic:
+            self.counters["frames"] += 1
+            self.latencies_s.append(compute_s)
+            self.latency_phases.append(out.decision.phase)
+        self._rows.append((out, inp.frame_number, synthetic, compute_s))
+        if out.decision.phase is not before:
+            self.phase_history.append((out.t_s, out.decision.phase))
+            reason = out.decision.reason.message if out.decision.reason else ""
+            log.info("phase %s -> %s %s", before.value, out.decision.phase.value, reason)
+            self._phase_changed.set()
+        if self._stop_deadline is not None and self.clock() > self._stop_deadline:
+            self.exit_reason = "shutdown timeout: exiting with the vehicle in the autopilot's hands"
+            self._done.set()
 
     def _send(self, out: StepOutput) -> None:
         assert self.link is not None

@@ -108,6 +108,7 @@ async def test_full_lockstep_flight_reaches_the_target(tmp_path: Path) -> None:
         cfg = companion_config(v, tmp_path)
         d, code, trace = await fly(v, cfg, make_runner(tmp_path), tmp_path)
         stats = v.clock_stats
+        stale_answers = v.events.counters.get("setpoint.stale", 0)
     assert code == 0, d.exit_reason
     phases = [ph for _, ph in d.phase_history]
     assert phases == [
@@ -117,6 +118,7 @@ async def test_full_lockstep_flight_reaches_the_target(tmp_path: Path) -> None:
     err = closest_approach(trace, cfg)
     assert err < 0.05, f"closest approach {err:.4f} m"
     assert stats.answered >= 0.99 * stats.frames - 5  # every frame answered in lockstep
+    assert stale_answers == 0  # each answer stamped with its own frame's time
     assert d.counters["send_errors"] == 0 and d.counters["vision"] > 0
     assert (tmp_path / "run" / "flight.tlog").stat().st_size > 0
     assert (tmp_path / "run" / "frames.hlf").stat().st_size > 0
