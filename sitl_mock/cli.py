@@ -25,10 +25,10 @@ from typing import Any
 
 from sitl_mock.clock import ClockConfig, ClockMode
 from sitl_mock.events import EventKind
-from sitl_mock.faults import LinkFaults
+from sitl_mock.faults import FaultControl, LinkFaults
 from sitl_mock.mavlink_io import MavlinkConfig, signing_timestamp_now
 from sitl_mock.mocap_link import MocapLinkConfig
-from sitl_mock.vehicle import FaultControl, MockVehicle, VehicleOptions
+from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig, VehicleConfigError
 
 

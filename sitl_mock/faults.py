@@ -9,17 +9,20 @@ vehicle file's ``faults`` section (link down, mocap frozen or dropped, a cable
 length change, each at a simulation time) into the set of faults active at
 time ``t``. The run-time fault API of :class:`sitl_mock.vehicle.MockVehicle`
 sets the same knobs while the vehicle runs. All randomness comes from the
-injected ``numpy.random.Generator``.
+injected ``numpy.random.Generator``. :class:`FaultControl` is that run-time API.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from sitl_mock.mocap_link import MocapOutput
+from sitl_mock.physics import SlungLoadPhysics
 from sitl_mock.vehicle_config import FaultsConfig
 
 
@@ -144,3 +147,63 @@ class FaultSchedule:
             is_mocap_dropped=_within(t_s, c.mocap_drop_at_s, c.mocap_drop_duration_s),
             cable_length_m=cable,
         )
+
+
+class FaultControl:
+    """The run-time fault API of a running vehicle (``MockVehicle.faults``); each call is logged."""
+
+    def __init__(
+        self,
+        link: LinkFaultInjector,
+        mocap: MocapOutput,
+        physics: SlungLoadPhysics,
+        log: Callable[[str, str], None],
+    ) -> None:
+        self._link = link
+        self._mocap = mocap
+        self._physics = physics
+        self._log = log
+
+    def set_link(
+        self,
+        *,
+        loss_probability: float | None = None,
+        corrupt_probability: float | None = None,
+        delay_s: float | None = None,
+    ) -> None:
+        """Change the MAVLink link's loss, corruption and one-way delay (validated)."""
+        f = self._link.faults
+        new = LinkFaults(
+            loss_probability=f.loss_probability if loss_probability is None else loss_probability,
+            corrupt_probability=f.corrupt_probability if corrupt_probability is None else corrupt_probability,
+            delay_s=f.delay_s if delay_s is None else delay_s,
+            is_down=f.is_down,
+        )
+        new.validate()
+        self._link.faults = new
+        self._log("link", f"loss {new.loss_probability:g} corrupt {new.corrupt_probability:g} delay {new.delay_s:g} s")
+
+    def link_down(self, is_down: bool = True) -> None:
+        """Drop every MAVLink datagram in both directions (or restore the link)."""
+        self._link.faults.is_down = is_down
+        self._log("link_down" if is_down else "link_up", "")
+
+    def mocap_frozen(self, is_frozen: bool = True) -> None:
+        """Repeat the last mocap frame's poses (a frozen tracker), or resume."""
+        self._mocap.is_frozen = is_frozen
+        self._log("mocap_frozen" if is_frozen else "mocap_unfrozen", "")
+
+    def mocap_dropped(self, is_dropped: bool = True) -> None:
+        """Send no mocap frames at all, or resume."""
+        self._mocap.is_dropped = is_dropped
+        self._log("mocap_dropped" if is_dropped else "mocap_restored", "")
+
+    def set_cable_length(self, cable_length_m: float) -> None:
+        """Change the cable length in flight (longer at once, shorter by reeling in)."""
+        self._physics.set_cable_length(cable_length_m)
+        self._log("cable", f"{cable_length_m:g} m")
+
+    def set_load_mass(self, load_mass_kg: float) -> None:
+        """Change the load's mass in flight (from the next physics sub-step)."""
+        self._physics.set_load_mass(load_mass_kg)
+        self._log("load_mass", f"{load_mass_kg:g} kg")

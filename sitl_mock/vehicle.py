@@ -34,7 +34,7 @@ from sitl_mock.autopilot import Autopilot
 from sitl_mock.clock import ClockConfig, ClockMode, ClockStats, Pacer
 from sitl_mock.control import CascadedController, Setpoint
 from sitl_mock.events import EventKind, EventLog
-from sitl_mock.faults import FaultSchedule, LinkFaultInjector, LinkFaults
+from sitl_mock.faults import FaultControl, FaultSchedule, LinkFaultInjector, LinkFaults
 from sitl_mock.mavlink_io import Address, MavlinkConfig, MavlinkEndpoint
 from sitl_mock.mavlink_server import MavlinkServer
 from sitl_mock.mocap_link import MocapLinkConfig, MocapOutput
@@ -79,60 +79,6 @@ class VehicleOptions:
         )
 
 
-class FaultControl:
-    """The run-time fault API of a running vehicle (each call is logged with the sim time)."""
-
-    def __init__(self, vehicle: MockVehicle) -> None:
-        self._v = vehicle
-
-    def _log(self, tag: str, text: str) -> None:
-        self._v.events.add(self._v.sim_time_s, EventKind.FAULT, tag, text)
-
-    def set_link(
-        self,
-        *,
-        loss_probability: float | None = None,
-        corrupt_probability: float | None = None,
-        delay_s: float | None = None,
-    ) -> None:
-        """Change the MAVLink link's loss, corruption and one-way delay (validated)."""
-        f = self._v._link_faults.faults
-        new = LinkFaults(
-            loss_probability=f.loss_probability if loss_probability is None else loss_probability,
-            corrupt_probability=f.corrupt_probability if corrupt_probability is None else corrupt_probability,
-            delay_s=f.delay_s if delay_s is None else delay_s,
-            is_down=f.is_down,
-        )
-        new.validate()
-        self._v._link_faults.faults = new
-        self._log("link", f"loss {new.loss_probability:g} corrupt {new.corrupt_probability:g} delay {new.delay_s:g} s")
-
-    def link_down(self, is_down: bool = True) -> None:
-        """Drop every MAVLink datagram in both directions (or restore the link)."""
-        self._v._link_faults.faults.is_down = is_down
-        self._log("link_down" if is_down else "link_up", "")
-
-    def mocap_frozen(self, is_frozen: bool = True) -> None:
-        """Repeat the last mocap frame's poses (a frozen tracker), or resume."""
-        self._v._mocap.is_frozen = is_frozen
-        self._log("mocap_frozen" if is_frozen else "mocap_unfrozen", "")
-
-    def mocap_dropped(self, is_dropped: bool = True) -> None:
-        """Send no mocap frames at all, or resume."""
-        self._v._mocap.is_dropped = is_dropped
-        self._log("mocap_dropped" if is_dropped else "mocap_restored", "")
-
-    def set_cable_length(self, cable_length_m: float) -> None:
-        """Change the cable length in flight (longer at once, shorter by reeling in)."""
-        self._v._physics.set_cable_length(cable_length_m)
-        self._log("cable", f"{cable_length_m:g} m")
-
-    def set_load_mass(self, load_mass_kg: float) -> None:
-        """Change the load's mass in flight (from the next physics sub-step)."""
-        self._v._physics.set_load_mass(load_mass_kg)
-        self._log("load_mass", f"{load_mass_kg:g} kg")
-
-
 class MockVehicle:
     """A running mock vehicle; build with :meth:`start` (an async context manager)."""
 
@@ -165,7 +111,7 @@ class MockVehicle:
         if options.telemetry_rates_hz is not None:
             self.server.scheduler = telemetry.TelemetryScheduler(dict(options.telemetry_rates_hz))
         self.params.add_listener(self._on_param)
-        self.faults = FaultControl(self)
+        self.faults = FaultControl(self._link_faults, self._mocap, self._physics, self._log_fault)
         self._endpoint: MavlinkEndpoint | None = None
         self._task: asyncio.Task[None] | None = None
         self._was_armed = False
@@ -320,6 +266,9 @@ class MockVehicle:
         return True
 
     # ------------------------------------------------------------------ internals
+
+    def _log_fault(self, tag: str, text: str) -> None:
+        self.events.add(self.sim_time_s, EventKind.FAULT, tag, text)
 
     def _on_arrival(self, msg: Any) -> None:
         if msg.get_type() in _SETPOINT_TYPES and self._pacer is not None:
