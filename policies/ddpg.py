@@ -277,6 +277,7 @@ def train(env: BatchEnv, cfg: DDPGConfig, evaluate: EvalFn | None = None,
                         "{task.total:,} steps"), TextColumn("return {task.fields[ret]:.1f}"),
                         TextColumn("eval {task.fields[ev]}"), TimeElapsedColumn(),
                         console=con, disable=not cfg.progress)
+    interrupted = False
     try:
         with progress:
             task = progress.add_task("train", total=batch_steps * n, ret=float("nan"), ev="-")
@@ -340,9 +341,13 @@ def train(env: BatchEnv, cfg: DDPGConfig, evaluate: EvalFn | None = None,
                 progress.update(task, advance=n, ret=last_return)
                 if cfg.stop_after_successes and n_ok >= cfg.stop_after_successes:
                     break
+    except KeyboardInterrupt:  # Ctrl-C / SIGINT: stop and return the best checkpoint so far
+        interrupted = True
     finally:
         if fh is not None:
             fh.close()
+    if interrupted:
+        con.log(f"interrupted at {env_steps:,} steps: returning the best checkpoint")
     if best_state is not None:
         agent.actor.load_state_dict(best_state)
     return TrainResult(actor=agent.actor, best_eval=best, best_env_step=best_step,

@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import math
 import shlex
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -72,6 +73,10 @@ def _git_commit() -> str:
         return "unknown"
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     """Train, save the artifact, evaluate it with the numpy runtime."""
     import torch
@@ -88,6 +93,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     name = artifact_name(args)
     setup = _setups.make_setup(name, args)
+    # SIGTERM or SIGINT (even for a background job, which ignores SIGINT by default) stops
+    # the training early; the best checkpoint so far is then saved as usual
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     cfg = setup.ddpg
     ckpt = args.checkpoint_dir or Path("runs") / name
     args.out.mkdir(parents=True, exist_ok=True)
