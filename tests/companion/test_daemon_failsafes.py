@@ -16,6 +16,7 @@ import os
 import re
 import signal
 import socket
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,7 @@ from companion.daemon import Daemon
 from companion.logs.framelog import read_framelog
 from companion.supervisor import AbortReason, Phase
 from sitl_mock.events import EventKind
+from sitl_mock.mavlink_io import MavlinkConfig, signing_timestamp_now
 from sitl_mock.vehicle import MockVehicle
 from sitl_mock.vehicle_config import VehicleConfig
 from tests.companion.test_daemon_sitl import companion_config, fly, lockstep_options, make_runner
@@ -171,3 +173,33 @@ async def test_signing_on_against_an_unsigned_vehicle_refuses_to_fly(tmp_path: P
     assert code == 1 and d.pipeline.supervisor.abort is AbortReason.NO_AUTOPILOT
     assert d.link is not None and d.link.stats.unsigned_dropped > 0
     assert not armed
+
+
+async def test_signed_link_flies(tmp_path: Path) -> None:
+    """Signing on both sides: the vehicle takes our signed commands and setpoints, we take its frames."""
+    key = bytes(range(100, 132))
+    key_file = tmp_path / "key.bin"
+    key_file.write_bytes(key)
+    key_file.chmod(0o600)
+    base = lockstep_options(seed=8)
+    mav = MavlinkConfig(
+        bind_port=0,
+        target_port=None,
+        signing_key=key,
+        signing_timestamp=signing_timestamp_now(time.time()),
+    )
+    async with MockVehicle.start(dataclasses.replace(base, mavlink=mav)) as v:
+        cfg = companion_config(v, tmp_path, link={"signing_key_file": str(key_file)})
+
+        def on_frame(k: int, d: Daemon) -> None:
+            if d.pipeline.phase is Phase.GO_TO_START:
+                d.request_stop()
+
+        d, code, _ = await fly(v, cfg, make_runner(tmp_path), tmp_path, on_frame)
+        armed_event = v.events.first(EventKind.ARM)
+        accepted = v.events.counters.get("setpoint.accepted", 0)
+    assert d.link is not None and d.link.is_signing
+    assert armed_event is not None and accepted > 500
+    assert d.link.stats.unsigned_dropped == 0 and d.link.stats.bad_signature == 0
+    assert code == 1 and d.pipeline.supervisor.abort is AbortReason.OPERATOR_STOP
+    assert _phases(d)[-1] is Phase.IDLE
