@@ -251,6 +251,7 @@ def estimate_update(
     q_ok = q_ok and float(np.dot(drone_q_wxyz, drone_q_wxyz)) > 1e-6  # type: ignore[arg-type]
     load_ok = load_pos_ned_m is not None and bool(np.all(np.isfinite(load_pos_ned_m)))
 
+    drone: AlphaBetaState | None
     if drone_ok and q_ok:
         drone = alpha_beta_update(
             state.drone,

@@ -140,7 +140,8 @@ def swing_damping_accel(
     """
     k = -2.0 * damping * math.sqrt(g_m_s2 * cable_length_m)
     e_c = np.array([-axis_ned[1], axis_ned[0], 0.0])
-    return k * (swing_rate_rad_s[0] * axis_ned + swing_rate_rad_s[1] * e_c)
+    out: Array = k * (swing_rate_rad_s[0] * axis_ned + swing_rate_rad_s[1] * e_c)
+    return out
 
 
 def transfer_accel(

@@ -205,9 +205,10 @@ class SupervisorParams:
     def start_ned_m(self, cable_length_m: float) -> Array:
         """Drone start: ``target - l (offset_along e_a + offset_down e_z)``."""
         along, down = self.target_offset_nd
-        return self.target_load_ned_m - cable_length_m * (
+        start: Array = self.target_load_ned_m - cable_length_m * (
             along * self.axis_ned + np.array([0.0, 0.0, down])
         )
+        return start
 
 
 @dataclass(frozen=True, slots=True)

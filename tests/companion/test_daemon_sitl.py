@@ -23,6 +23,7 @@ from companion.config import CompanionConfig, config_from_dict
 from companion.daemon import Daemon
 from companion.estimation import PoliciesCable
 from companion.homogenized import PhysicalParams, PolicyRunner, load_artifact
+from companion.logs.framelog import read_framelog
 from companion.supervisor import Phase
 from sitl_mock.clock import ClockConfig, ClockMode
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
@@ -122,3 +123,24 @@ async def test_full_lockstep_flight_reaches_the_target(tmp_path: Path) -> None:
     assert d.counters["send_errors"] == 0 and d.counters["vision"] > 0
     assert (tmp_path / "run" / "flight.tlog").stat().st_size > 0
     assert (tmp_path / "run" / "frames.hlf").stat().st_size > 0
+
+
+async def test_attitude_mode_flight(tmp_path: Path) -> None:
+    """``policy.mode: attitude``: the swing goes out as SET_ATTITUDE_TARGET (thrust vector + hover)."""
+    async with MockVehicle.start(lockstep_options(seed=9)) as v:
+        hover = v.options.vehicle.hover_thrust_nd  # the thrust that holds drone + load here
+        cfg = companion_config(
+            v, tmp_path, policy={"mode": "attitude"}, vehicle={"hover_thrust_nd": hover}
+        )
+        d, code, trace = await fly(v, cfg, make_runner(tmp_path), tmp_path)
+        counters = dict(v.events.counters)
+    assert code == 0, d.exit_reason
+    assert d.link is not None
+    err = closest_approach(trace, cfg)
+    assert err < 0.05, f"closest approach {err:.4f} m"
+    assert counters.get("setpoint.stale", 0) == 0
+    log = read_framelog(tmp_path / "run" / "frames.hlf")
+    swing = log.columns["phase"] == list(Phase).index(Phase.SWING)
+    thrust = log.columns["sp_thrust_nd"][swing]
+    assert np.isfinite(thrust).sum() > 0.99 * swing.sum() > 1000  # attitude targets all swing long
+    assert np.all((thrust[np.isfinite(thrust)] > 0.3) & (thrust[np.isfinite(thrust)] < 0.8))
