@@ -70,7 +70,7 @@ async def test_link_down_autopilot_failsafe_then_rejoin(tmp_path: Path) -> None:
         seed=3, lockstep_timeout_s=0.05, params={"COM_FAIL_ACT_T": 0.5, "COM_OBL_RC_ACT": 5}
     )
     async with MockVehicle.start(opts) as v:
-        cfg = companion_config(v, tmp_path)
+        cfg = companion_config(v, tmp_path, link={"link_lost_after_s": 1.0})
         loop = asyncio.get_running_loop()
 
         def on_frame(k: int, d: Daemon) -> None:

@@ -22,7 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from companion.config import CompanionConfig, config_from_dict
 from companion.daemon import Daemon
 from companion.estimation import PoliciesCable
-from companion.homogenized import PhysicalParams, PolicyRunner, load_artifact
+from companion.homogenized import PhysicalParams, PolicyLoadError, PolicyRunner, load_artifact
 from companion.logs.framelog import read_framelog
 from companion.supervisor import Phase
 from sitl_mock.clock import ClockConfig, ClockMode
@@ -55,7 +55,9 @@ def companion_config(v: MockVehicle, tmp_path: Path, **sections: dict[str, Any])
             "data_port": 0,
             "local_address": "127.0.0.1",
         },
-        "link": {"url": f"udpout:{host}:{port}", "link_lost_after_s": 1.0},
+        # 3 s of wall time without a HEARTBEAT (1 Hz of simulation time) = lost: a lockstep
+        # vehicle on a loaded machine can run slower than real time.
+        "link": {"url": f"udpout:{host}:{port}", "link_lost_after_s": 3.0},
         "logs": {"dir": str(tmp_path)},
         "status": {"enabled": False},
         "mission": {"hold_s": 1.0},
@@ -144,3 +146,17 @@ async def test_attitude_mode_flight(tmp_path: Path) -> None:
     thrust = log.columns["sp_thrust_nd"][swing]
     assert np.isfinite(thrust).sum() > 0.99 * swing.sum() > 1000  # attitude targets all swing long
     assert np.all((thrust[np.isfinite(thrust)] > 0.3) & (thrust[np.isfinite(thrust)] < 0.8))
+
+
+async def test_shipped_policy_flies_the_first_swing(tmp_path: Path) -> None:
+    """The trained ``slung_load_accel`` artifact from ``policies/zoo``, homogenized, on the mock."""
+    try:
+        runner = load_artifact("slung_load_accel", PHYS)
+    except PolicyLoadError:
+        pytest.skip("policies/zoo/slung_load_accel is not shipped in this tree")
+    async with MockVehicle.start(lockstep_options(seed=10)) as v:
+        cfg = companion_config(v, tmp_path, policy={"name": "slung_load_accel"})
+        d, code, trace = await fly(v, cfg, runner, tmp_path)
+    assert code == 0, d.exit_reason
+    err = closest_approach(trace, cfg)
+    assert err <= 0.05, f"closest approach {err:.4f} m (the paper's tolerance is 0.05 m)"
