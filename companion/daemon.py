@@ -36,16 +36,19 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from companion.adapters import frame_input, link_config_from, natnet_config_from, quat_to_rpy
-from companion.config import CompanionConfig
+from companion.config import CompanionConfig, LinkBackend
 from companion.estimation import CableSource
 from companion.homogenized import PolicyRunner
 from companion.link.base import FlightMode, LandedState, LinkError
 from companion.link.mavlink import MavlinkLink
+
+if TYPE_CHECKING:
+    from companion.link.mavsdk_backend import MavsdkLink
 from companion.logs.framelog import FrameLogWriter
 from companion.logs.tlog import TlogWriter
 from companion.mocap.frames import MocapFrame
@@ -94,7 +97,7 @@ class Daemon:
         self.run_dir = run_dir
         self.tick_s = tick_s
         self.install_signal_handlers = install_signal_handlers
-        self.link: MavlinkLink | None = None
+        self.link: MavlinkLink | MavsdkLink | None = None
         self.mocap: NatNetClient | None = None
         self._rows: deque[dict[str, float] | tuple[StepOutput, int, bool, float]] = deque(
             maxlen=8192
@@ -147,15 +150,24 @@ class Daemon:
                 block_period_s=min(0.05, self.cfg.logs.flush_interval_s / 2),
             ).start()  # fmt: skip
 
+    async def _open_link(self) -> MavlinkLink | MavsdkLink:
+        """The configured backend: pymavlink (signing, .tlog) or MAVSDK (PX4 only, no signing)."""
+        link_cfg = link_config_from(self.cfg)
+        if self.cfg.link.backend is LinkBackend.MAVSDK:
+            from companion.link.mavsdk_backend import MavsdkLink
+
+            return await MavsdkLink.open(
+                link_cfg, self.clock, timeout_s=self.cfg.link.connect_timeout_s
+            )
+        return await MavlinkLink.open(link_cfg, self.clock, tlog=self._tlog)
+
     async def run(self) -> int:
         """Fly one mission: 0 when it ended without an abort, 1 after an abort, 2 on a failure to start."""
         loop = asyncio.get_running_loop()
         self._open_logs()
         status_pub = StatusPublisher(self.cfg.status.address) if self.cfg.status.enabled else None
         try:
-            self.link = await MavlinkLink.open(
-                link_config_from(self.cfg), self.clock, tlog=self._tlog
-            )
+            self.link = await self._open_link()
             self.mocap = NatNetClient(
                 natnet_config_from(self.cfg), self.clock, on_frame=self._on_frame
             )
