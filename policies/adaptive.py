@@ -35,7 +35,9 @@ config field that can be turned off (measured effects in the issue report):
   estimate long after a step. A small zero-mean square wave added to the
   normalized torque (with headroom under the limit, so it keeps its full swing)
   excites the weak direction. Its period is counted in control periods, so it
-  scales with ``sqrt(l/g)`` like everything else in the homogenized loop.
+  scales with ``sqrt(l/g)`` like everything else in the homogenized loop. It is
+  off inside the dead zone (balancing upright, or hanging at rest), where the
+  estimator would not use it anyway.
 
 The policy runs at its nominal sample period scaled to the live estimate,
 ``dt_tau sqrt(l_hat / g)`` (a discrete-time policy is homogeneous only then),
@@ -272,6 +274,7 @@ def run_adaptive_pendulum(
     params: PendulumParams | None = None
     prev_meas: tuple[float, float] | None = None
     filt = _CascadeLowPass(3, dt, cfg.regressor_filter_s)
+    is_excited = False
     lo_l, hi_l = cfg.l_bounds_m
     lo_m, hi_m = cfg.m_bounds_kg
 
@@ -285,7 +288,8 @@ def run_adaptive_pendulum(
             y_f = filt.push(0, y)
             u_f = filt.push(1, u)
             s_f = filt.push(2, s_mid)
-            if abs(s_f) >= cfg.excitation_dead_zone:
+            is_excited = abs(s_f) >= cfg.excitation_dead_zone
+            if is_excited:
                 state = rls_update(state, np.array([u_f, s_f]), y_f, cfg.forgetting)
                 est = parameters_from_coefficients(state.theta, g)
                 if est is None:
@@ -305,7 +309,7 @@ def run_adaptive_pendulum(
             # the probe keeps its full swing under saturation: the policy gets the headroom
             room = cfg.action_limit_nd - cfg.probe_nd
             u_nd = min(max(u_nd, -room), room)
-            if cfg.probe_nd > 0.0:
+            if cfg.probe_nd > 0.0 and is_excited:  # no probing where nothing is learnt
                 u_nd += cfg.probe_nd * (1.0 if (n_ctrl // cfg.probe_half_period) % 2 == 0 else -1.0)
             u = float(hom.control_from_nd(u_nd))
             t_next_ctrl += hom.sample_period_s(cfg.dt_tau)

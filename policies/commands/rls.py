@@ -195,7 +195,9 @@ def _plot_pendulum(result: Any, out: Path) -> None:
     ax[0, 1].plot(t, result.m_true_kg, "k--", label="true")
     ax[0, 1].plot(t, result.m_hat_kg, label="RLS estimate")
     ax[0, 1].set_ylabel("mass m (kg)")
-    ax[1, 0].plot(t, np.asarray(wrap_angle(result.theta_rad)))
+    theta = np.asarray(wrap_angle(result.theta_rad))
+    theta[1:][np.abs(np.diff(theta)) > np.pi] = np.nan  # no vertical line at the +-pi wrap
+    ax[1, 0].plot(t, theta)
     ax[1, 0].axhline(0.0, color="k", lw=0.5)
     ax[1, 0].set_ylabel("theta (rad, 0 upright)")
     ax[1, 1].plot(t, result.torque_nm, lw=0.8)
