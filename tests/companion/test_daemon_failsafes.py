@@ -11,6 +11,7 @@ no flight).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import os
 import re
@@ -18,12 +19,15 @@ import signal
 import socket
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from companion.daemon import Daemon
+from companion.estimation import ConfiguredCable
 from companion.logs.framelog import read_framelog
+from companion.status import parse_status
 from companion.supervisor import AbortReason, Phase
 from sitl_mock.events import EventKind
 from sitl_mock.mavlink_io import MavlinkConfig, signing_timestamp_now
@@ -90,27 +94,51 @@ async def test_link_down_autopilot_failsafe_then_rejoin(tmp_path: Path) -> None:
 
 
 async def test_sigterm_holds_lands_and_closes_the_logs(tmp_path: Path) -> None:
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the dashboard's side of the status
+    rx.bind(("127.0.0.1", 0))
+    rx.setblocking(False)
     async with MockVehicle.start(lockstep_options(seed=4)) as v:
-        cfg = companion_config(v, tmp_path)
-        sent = []
+        host, port = rx.getsockname()
+        cfg = companion_config(
+            v, tmp_path, status={"enabled": True, "address": f"udp:{host}:{port}", "rate_hz": 20.0}
+        )
+        sent: list[int] = []
+        runner = make_runner(tmp_path)
+        d = Daemon(
+            cfg,
+            runner,
+            ConfiguredCable(0.5),
+            run_dir=tmp_path / "run",
+            install_signal_handlers=True,
+        )
 
-        def on_frame(k: int, d: Daemon) -> None:
+        def on_frame(k: int, _state: Any) -> None:
             if d.pipeline.phase is Phase.SWING and not sent:
                 sent.append(k)
                 os.kill(os.getpid(), signal.SIGTERM)
 
-        runner = make_runner(tmp_path)
-        d = Daemon(cfg, runner, __import__("companion.estimation", fromlist=["ConfiguredCable"]).ConfiguredCable(0.5),
-                   run_dir=tmp_path / "run", install_signal_handlers=True)  # fmt: skip
-        v.add_frame_listener(lambda k, s: on_frame(k, d))
+        v.add_frame_listener(on_frame)
         async with asyncio.timeout(150):
             code = await d.run()
+    docs = []
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            docs.append(parse_status(rx.recv(65536)))
+    rx.close()
     assert code == 1 and d.pipeline.supervisor.abort is AbortReason.OPERATOR_STOP
     assert d.pipeline.phase is Phase.IDLE
     log = read_framelog(tmp_path / "run" / "frames.hlf")
     assert log.torn_bytes == 0 and log.rows > 1000
     assert log.columns["phase"][-1] == list(Phase).index(Phase.IDLE)
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # the handler is removed again
+    # the status stream the dashboard reads
+    assert len(docs) > 5
+    phases = {doc["phase"] for doc in docs}
+    assert {"takeoff", "hold"} <= phases
+    last = docs[-1]
+    assert last["link"]["alive"] is True and last["link"]["autopilot"] == "px4"
+    assert last["abort"] == "operator_stop" and last["loop"]["p99_s"] > 0
+    assert isinstance(last["estimate"]["cable_geometric_m"], float | None)
 
 
 async def test_cable_outside_validity_refuses_to_swing(tmp_path: Path) -> None:
