@@ -60,6 +60,8 @@ class TrialResult:
     """Time of each phase's start, trial clock."""
     wall_s: float = 0.0
     series: TrialSeries | None = None
+    faults: tuple[dict[str, Any], ...] = ()
+    """What each injected fault led to (:meth:`flights.faults.FaultReaction.to_json`)."""
 
     def to_json(self) -> dict[str, Any]:
         """Scalars only (the series go into the report's figures)."""

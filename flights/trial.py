@@ -31,6 +31,7 @@ from companion.estimation import PoliciesCable
 from companion.homogenized import PhysicalParams, load_artifact
 from companion.logs.framelog import read_framelog
 from companion.supervisor import Phase
+from flights.faults import FaultDriver, lockstep_timeout_s, log_check, needs_process
 from flights.metrics import first_swing, forward_swing_angle, target_point
 from flights.results import TrialResult, TrialSeries
 from flights.spec import CampaignSpec
@@ -139,9 +140,14 @@ async def fly_trial(job: TrialJob) -> TrialResult:
     import tempfile
 
     c = job.campaign
+    if needs_process(c.faults):  # the companion in its own process (SIGKILL), see flights.fault_process
+        from flights.fault_process import fly_trial_process
+
+        return await fly_trial_process(job)
     t_wall = time.perf_counter()
     clock = ClockConfig(
-        mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.5, lockstep_first_timeout_s=20.0, free_run_max_rtf=5.0
+        mode=ClockMode.LOCKSTEP, lockstep_timeout_s=lockstep_timeout_s(c.faults, 0.5),
+        lockstep_first_timeout_s=20.0, free_run_max_rtf=5.0,
     )
     options = VehicleOptions.ephemeral(clock, vehicle=vehicle_config(job), seed=job.seed)
     with tempfile.TemporaryDirectory(prefix="homolift-trial-") as tmp:
@@ -154,12 +160,14 @@ async def fly_trial(job: TrialJob) -> TrialResult:
             cable = PoliciesCable("geometric", np.array(cfg.vehicle.attachment_offset_body_m), job.cable_m)
             daemon = Daemon(cfg, runner, cable, run_dir=run_dir)
             rec = _Recorder([], [], [], [])
+            faults = FaultDriver(c.faults, v, lambda: daemon.pipeline.phase.value, lambda: _abort(daemon), runner)
 
             def listener(_k: int, s: Any) -> None:
                 rec.t.append(float(s.t_s))
                 rec.drone.append(np.array(s.drone_pos_ned_m, dtype=np.float64))
                 rec.load.append(np.array(s.load_pos_ned_m, dtype=np.float64))
                 rec.swing.append(daemon.pipeline.phase is PHASE_SWING)
+                faults.on_frame(float(s.t_s))
 
             v.add_frame_listener(listener)
             outcome = "landed"
@@ -171,10 +179,20 @@ async def fly_trial(job: TrialJob) -> TrialResult:
             except TimeoutError:
                 outcome = f"timeout after {job.wall_timeout_s:.0f} s wall"
         log = read_framelog(run_dir / "frames.hlf") if (run_dir / "frames.hlf").exists() else None
-    return _score(job, rec, daemon, log, outcome, time.perf_counter() - t_wall)
+        checked = log_check(run_dir, daemon.counters["frames"]) if c.faults else {}
+    reactions = faults.reactions(daemon.pipeline.phase.value, checked) if c.faults else ()
+    return _score(job, rec, daemon, log, outcome, time.perf_counter() - t_wall, reactions)
 
 
-def _score(job: TrialJob, rec: _Recorder, daemon: Daemon, log: Any, outcome: str, wall_s: float) -> TrialResult:
+def _abort(daemon: Daemon) -> str | None:
+    """The supervisor's abort reason (value), None while there is none."""
+    a = daemon.pipeline.supervisor.abort
+    return None if a is None else a.value
+
+
+def _score(
+    job: TrialJob, rec: _Recorder, daemon: Daemon, log: Any, outcome: str, wall_s: float, reactions: Any = ()
+) -> TrialResult:
     c = job.campaign
     axis, target, start = geometry(c, job.cable_m)
     t = np.array(rec.t)
@@ -213,6 +231,7 @@ def _score(job: TrialJob, rec: _Recorder, daemon: Daemon, log: Any, outcome: str
         campaign=c.name, index=job.index, seed=job.seed, cable_m=job.cable_m, load_kg=job.load_kg,
         policy=c.policy, error_m=error, success=success, peak_angle_deg=peak_deg,
         cable_measured_m=cable_measured, outcome=outcome, timings_s=timings, wall_s=wall_s, series=series,
+        faults=tuple(r.to_json() for r in reactions),
     )
 
 
