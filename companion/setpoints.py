@@ -227,6 +227,9 @@ def clamp_to_geofence(sp: PositionTarget, limits: Limits) -> PositionTarget:
         return sp
     lo = limits.fence_min_ned_m + limits.margin_m
     hi = limits.fence_max_ned_m - limits.margin_m
+    p = sp.pos_ned_m
+    if lo[0] < p[0] < hi[0] and lo[1] < p[1] < hi[1] and lo[2] < p[2] < hi[2]:
+        return sp  # strictly inside: nothing to clamp
     pos = np.clip(sp.pos_ned_m, lo, hi)
     vel = None if sp.vel_ned_m_s is None else sp.vel_ned_m_s.copy()
     acc = None if sp.acc_ned_m_s2 is None else sp.acc_ned_m_s2.copy()

@@ -457,20 +457,25 @@ def supervisor_step(
 ) -> tuple[SupervisorState, Decision]:
     """One tick: the new state and what was decided."""
     est, t = obs.estimate, obs.estimate.t_s
+    changes: dict[str, object] = {"n_ticks": s.n_ticks + 1}
     if not math.isfinite(s.phase_since_t_s):
-        s = replace(s, phase_since_t_s=t)
+        changes["phase_since_t_s"] = t
     if est.drone_valid and est.drone_stale_frames == 0:
-        s = replace(s, last_good_pos_ned_m=est.drone_pos_ned_m.copy(), last_good_t_s=t)
+        changes["last_good_pos_ned_m"] = est.drone_pos_ned_m.copy()
+        changes["last_good_t_s"] = t
     if s.phase is Phase.SETTLE:
         ok = _settled(est, p) and _near(
             est.drone_pos_ned_m, s.start_ned_m, est.drone_vel_ned_m_s, p
         )
         if not ok:
-            s = replace(s, settled_since_t_s=math.nan)
+            changes["settled_since_t_s"] = math.nan
         elif not math.isfinite(s.settled_since_t_s):
-            s = replace(s, settled_since_t_s=t)
+            changes["settled_since_t_s"] = t
+    s = replace(s, **changes)  # type: ignore[arg-type]  # one copy per tick
     found = derive_event(s, obs, p)
-    event, reason, detail = found if found is not None else (None, None, "")
+    if found is None:
+        return s, Decision(phase=s.phase, event=None, entered=False, reason=None, detail="")
+    event, reason, detail = found
     phase = next_phase(s.phase, event)
     entered = phase is not s.phase
     if (
@@ -481,5 +486,4 @@ def supervisor_step(
         s = replace(s, abort=reason, abort_detail=detail)
     if entered:
         s = _enter(s, phase, obs, p)
-    s = replace(s, n_ticks=s.n_ticks + 1)
     return s, Decision(phase=phase, event=event, entered=entered, reason=reason, detail=detail)

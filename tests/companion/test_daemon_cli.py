@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import os
 import socket
 import subprocess
 import sys
@@ -83,3 +85,52 @@ def test_status_to_nobody_is_counted_not_raised(tmp_path: Path) -> None:
     assert pub.dropped == 1
     pub.close()
     assert len(encode_status({"x": 1})) < 100
+
+
+@pytest.mark.timeout(240)
+def test_companion_run_flies_a_mission_against_a_sitl_mock_process(tmp_path: Path) -> None:
+    """``companion run --config FILE`` as its own process against ``sitl-mock`` in its own process."""
+    pytest.importorskip("sitl_mock.cli")
+    if not (ROOT / "policies" / "zoo" / "slung_load_accel" / "manifest.yaml").is_file():
+        pytest.skip("the shipped slung_load_accel policy is not in this tree")
+    mock = subprocess.Popen(
+        [sys.executable, "-m", "sitl_mock.cli", "--mavlink-port", "0", "--mavlink-target", "none",
+         "--natnet-command-port", "0", "--natnet-data-port", "none", "--clock", "lockstep",
+         "--lockstep-timeout", "0.5", "--lockstep-wait-peer", "30"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=ROOT,
+    )  # fmt: skip
+    try:
+        assert mock.stdout is not None
+        ready = json.loads(mock.stdout.readline())
+        mhost, mport = ready["mavlink"]
+        nhost, nport = ready["natnet_command"]
+        cfg = tmp_path / "companion.yaml"
+        cfg.write_text(
+            "schema_version: 1\n"
+            f"mocap: {{server_address: {nhost}, command_port: {nport}, data_port: 0, local_address: 127.0.0.1}}\n"
+            f"link: {{url: 'udpout:{mhost}:{mport}'}}\n"
+            f"logs: {{dir: '{tmp_path / 'logs'}'}}\n"
+            "status: {enabled: false}\n"
+            "mission: {hold_s: 0.5}\n"
+        )
+        out = subprocess.run(
+            [sys.executable, "-m", "companion.cli", "run", "--config", str(cfg)],
+            capture_output=True, text=True, cwd=ROOT, timeout=200,
+        )  # fmt: skip
+    finally:
+        mock.terminate()
+        mock.wait(10)
+    assert out.returncode == 0, out.stdout + out.stderr[-2000:]
+    assert "mission complete" in out.stdout
+    runs = list((tmp_path / "logs").glob("run-*"))
+    assert len(runs) == 1 and (runs[0] / "flight.tlog").stat().st_size > 10_000
+    assert (runs[0] / "frames.hlf").stat().st_size > 10_000
+    dump = Path(sys.executable).parent / "mavlogdump.py"
+    if (
+        dump.is_file()
+    ):  # the .tlog reads with pymavlink's own tool: our setpoints and its heartbeats
+        text = subprocess.run(
+            [sys.executable, str(dump), "--types", "SET_POSITION_TARGET_LOCAL_NED,HEARTBEAT", str(runs[0] / "flight.tlog")],
+            capture_output=True, text=True, timeout=120, env={**os.environ, "MAVLINK20": "1"},
+        ).stdout  # fmt: skip
+        assert text.count("SET_POSITION_TARGET_LOCAL_NED") > 1000 and "HEARTBEAT" in text
