@@ -78,8 +78,11 @@ def _run_dir(root: Path) -> Path | None:
     return runs[-1] if runs else None
 
 
-async def fly_trial_process(job: TrialJob) -> TrialResult:
-    """Fly one trial against a ``companion run`` subprocess; see the module docstring."""
+async def fly_trial_process(job: TrialJob, flush_interval_s: float | None = None) -> TrialResult:
+    """Fly one trial against a ``companion run`` subprocess; see the module docstring.
+
+    ``flush_interval_s`` overrides the companion's ``logs.flush_interval_s`` (None: its default).
+    """
     c = job.campaign
     t_wall = time.perf_counter()
     clock = ClockConfig(
@@ -91,7 +94,10 @@ async def fly_trial_process(job: TrialJob) -> TrialResult:
         root.mkdir(parents=True, exist_ok=True)
         async with MockVehicle.start(options) as v:
             cfg_path = root / "companion.yaml"
-            cfg_path.write_text(yaml.safe_dump(config_to_dict(companion_config(job, v, root))))
+            data = config_to_dict(companion_config(job, v, root))
+            if flush_interval_s is not None:
+                data["logs"]["flush_interval_s"] = flush_interval_s
+            cfg_path.write_text(yaml.safe_dump(data))
             env = dict(os.environ, PYTHONPATH=str(REPO), MAVLINK20="1")
             proc = await asyncio.create_subprocess_exec(
                 sys.executable, "-m", "companion.cli", "run", "--config", str(cfg_path),
