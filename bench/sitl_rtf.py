@@ -1,6 +1,8 @@
 """Real-time factor of the mock vehicle: physics alone, the whole vehicle, and lockstep with a client.
 
-Prints ONE JSON object. Three measurements, each simulation seconds per wall second:
+Prints ONE JSON object. Three measurements, each simulation seconds per wall second
+(``*_rtf``) and per CPU second (``*_cpu_rtf``, ``time.process_time`` of the processes
+involved; on a loaded machine the wall figure mostly measures the other jobs):
 
 * ``physics_only_rtf``: :class:`SlungLoadPhysics` plus :class:`CascadedController`
   holding a hover, one step per mocap frame (250 Hz), no I/O (target >= 200x);
@@ -10,7 +12,9 @@ Prints ONE JSON object. Three measurements, each simulation seconds per wall sec
   ``vehicle_free_run_no_mocap_rtf`` the same without the NatNet emitter;
 * ``lockstep_client_rtf``: LOCKSTEP with a minimal pymavlink client in another
   process (:class:`sitl_mock.peer.LockstepPeer`) answering every NatNet frame with
-  one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x).
+  one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x);
+  its CPU figure counts the vehicle's and the client's CPU time over the same frames
+  (the two alternate in lockstep, so their sum bounds the wall time on idle cores).
 
 Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 20]``.
 """
@@ -41,7 +45,7 @@ from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
 
 CLIENT = r"""
-import asyncio, sys
+import asyncio, json, sys, time
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_mock.mavlink_client import MavlinkClient
 from sitl_mock.peer import LockstepPeer
@@ -49,8 +53,11 @@ from sitl_mock.peer import LockstepPeer
 async def main(mav_port: int, natnet_port: int, frames: int) -> None:
     client = await MavlinkClient.open(("127.0.0.1", mav_port))
     done = asyncio.Event()
+    cpu: dict[str, float] = {}
 
     def answer(k: int, c: MavlinkClient) -> None:
+        if k in (50, frames):
+            cpu[str(k)] = time.process_time()
         if k == 10:
             c.send(mavlink.MAVLink_command_long_message(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
         if k == 11:
@@ -64,27 +71,28 @@ async def main(mav_port: int, natnet_port: int, frames: int) -> None:
         await done.wait()
     peer.close()
     client.close()
+    print(json.dumps({"client_cpu_s": cpu[str(frames)] - cpu["50"]}), flush=True)
 
 asyncio.run(main(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])))
 """
 
 
-def physics_only(cfg: VehicleConfig, seconds: float) -> float:
-    """RTF of physics + controller holding a hover at 1 m."""
+def physics_only(cfg: VehicleConfig, seconds: float) -> tuple[float, float]:
+    """Wall and CPU RTF of physics + controller holding a hover at 1 m."""
     physics = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -1.0)))
     controller = CascadedController(cfg)
     sp = Setpoint(pos_ned_m=np.array([0.0, 0.0, -1.0]))
     dt = 1.0 / cfg.mocap.rate_hz
     n = round(seconds / dt)
     state = physics.state
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         state = physics.step(dt, controller.update(state, sp, dt))
-    return n * dt / (time.perf_counter() - t0)
+    return n * dt / (time.perf_counter() - t0), n * dt / (time.process_time() - c0)
 
 
-async def vehicle_free_run(seconds: float, mocap: bool = True) -> float:
-    """RTF of the whole vehicle, lockstep with nobody answering (free-running).
+async def vehicle_free_run(seconds: float, mocap: bool = True) -> tuple[float, float]:
+    """Wall and CPU RTF of the whole vehicle, lockstep with nobody answering (free-running).
 
     NatNet frames are built and encoded (the emitter's cost) but reach nobody;
     with ``mocap`` False no emitter runs at all.
@@ -96,9 +104,10 @@ async def vehicle_free_run(seconds: float, mocap: bool = True) -> float:
     )
     async with MockVehicle.start(options) as v:
         assert await v.wait_until(lambda v: v.frame >= 10, 5.0)
-        f0, t0 = v.frame, time.perf_counter()
+        f0, t0, c0 = v.frame, time.perf_counter(), time.process_time()
         assert await v.wait_until(lambda v: v.frame - f0 >= seconds / v.dt_s, 600.0)
-        return (v.frame - f0) * v.dt_s / (time.perf_counter() - t0)
+        sim_s = (v.frame - f0) * v.dt_s
+        return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
 
 
 async def lockstep_with_client(seconds: float) -> dict[str, float]:
@@ -110,27 +119,35 @@ async def lockstep_with_client(seconds: float) -> dict[str, float]:
     )
     async with MockVehicle.start(options) as v:
         frames = round(seconds / v.dt_s)
-        marks: dict[int, float] = {}
+        marks: dict[int, tuple[float, float]] = {}
 
         def mark(k: int, _state: object) -> None:
             if k in (50, frames):
-                marks[k] = time.perf_counter()
+                marks[k] = (time.perf_counter(), time.process_time())
 
         v.add_frame_listener(mark)
         env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
         proc = subprocess.Popen(
             [sys.executable, "-c", CLIENT, str(v.mavlink_address[1]), str(v.natnet_command_address[1]), str(frames)],
             env=env,
+            stdout=subprocess.PIPE,
+            text=True,
         )
         try:
             ok = await v.wait_until(lambda v: v.frame >= frames, 600.0)
         finally:
-            proc.wait(timeout=30)
+            out, _ = proc.communicate(timeout=30)
         assert ok and 50 in marks and frames in marks
+        client_cpu_s = float(json.loads(out.strip().splitlines()[-1])["client_cpu_s"])
+        vehicle_cpu_s = marks[frames][1] - marks[50][1]
+        sim_s = (frames - 50) * v.dt_s
         stats = v.clock_stats
         flown = v.events.first(EventKind.ARM) is not None and v.mode.name == "OFFBOARD"
         return {
-            "rtf": (frames - 50) * v.dt_s / (marks[frames] - marks[50]),
+            "rtf": sim_s / (marks[frames][0] - marks[50][0]),
+            "cpu_rtf": sim_s / (vehicle_cpu_s + client_cpu_s),
+            "vehicle_cpu_us_per_frame": vehicle_cpu_s / (frames - 50) * 1e6,
+            "client_cpu_us_per_frame": client_cpu_s / (frames - 50) * 1e6,
             "answered": stats.answered,
             "timeouts": stats.timeouts,
             "frames": frames,
@@ -144,25 +161,32 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=20.0, help="simulation seconds per measurement")
     args = ap.parse_args()
     cfg = VehicleConfig.default()
-    phys = physics_only(cfg, args.seconds)
-    free = asyncio.run(vehicle_free_run(args.seconds))
-    free_no_mocap = asyncio.run(vehicle_free_run(args.seconds, mocap=False))
+    phys, phys_cpu = physics_only(cfg, args.seconds)
+    free, free_cpu = asyncio.run(vehicle_free_run(args.seconds))
+    free_no_mocap, free_no_mocap_cpu = asyncio.run(vehicle_free_run(args.seconds, mocap=False))
     loop = asyncio.run(lockstep_with_client(args.seconds))
     print(json.dumps({
         "bench": "sitl_rtf",
         "frame_rate_hz": cfg.mocap.rate_hz,
         "sim_seconds": args.seconds,
         "physics_only_rtf": round(phys, 1),
+        "physics_only_cpu_rtf": round(phys_cpu, 1),
         "physics_only_target": 200.0,
         "vehicle_free_run_rtf": round(free, 1),
+        "vehicle_free_run_cpu_rtf": round(free_cpu, 1),
         "vehicle_free_run_no_mocap_rtf": round(free_no_mocap, 1),
+        "vehicle_free_run_no_mocap_cpu_rtf": round(free_no_mocap_cpu, 1),
         "lockstep_client_rtf": round(loop["rtf"], 1),
+        "lockstep_client_cpu_rtf": round(loop["cpu_rtf"], 1),
         "lockstep_client_target": 20.0,
+        "lockstep_vehicle_cpu_us_per_frame": round(loop["vehicle_cpu_us_per_frame"], 1),
+        "lockstep_client_cpu_us_per_frame": round(loop["client_cpu_us_per_frame"], 1),
         "lockstep_frames_answered": loop["answered"],
         "lockstep_timeouts": loop["timeouts"],
         "lockstep_flew_offboard": loop["flew_offboard"],
         "lockstep_altitude_m": round(loop["altitude_m"], 3),
         "cpus": os.cpu_count(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
     }))
 
 

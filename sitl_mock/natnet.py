@@ -35,10 +35,11 @@ import struct
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
-from sitl_mock.geometry import Quat, Vec3, q_from_body_z_yaw, q_mul, q_normalize, q_rotate, q_yaw
+from sitl_mock.geometry import Quat, Vec3, q_from_body_z_yaw, q_mul, q_normalize, q_yaw
 from sitl_mock.physics import PhysicsState
 from sitl_mock.vehicle_config import MocapConfig, VehicleConfig
 
@@ -262,19 +263,20 @@ def encode_model_def(bodies: Sequence[RigidBodyDescription], version: Version = 
 
 def _load_pose(state: PhysicsState) -> Pose:
     """The load as a rigid body: body z along the cable (drone -> load), the drone's heading."""
-    d = state.load_pos_ned_m - state.drone_pos_ned_m
-    r = float(np.linalg.norm(d))
-    q_d = (float(state.drone_q_wxyz[0]), float(state.drone_q_wxyz[1]), float(state.drone_q_wxyz[2]), float(state.drone_q_wxyz[3]))
-    bz = (float(d[0]) / r, float(d[1]) / r, float(d[2]) / r) if r > 1e-6 else (0.0, 0.0, 1.0)
-    pl = state.load_pos_ned_m
-    return Pose((float(pl[0]), float(pl[1]), float(pl[2])), q_from_body_z_yaw(bz, q_yaw(q_d)))
+    pdx, pdy, pdz = state.drone_pos_ned_m.tolist()
+    plx, ply, plz = state.load_pos_ned_m.tolist()
+    qw, qx, qy, qz = state.drone_q_wxyz.tolist()
+    dx, dy, dz = plx - pdx, ply - pdy, plz - pdz
+    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+    bz = (dx / r, dy / r, dz / r) if r > 1e-6 else (0.0, 0.0, 1.0)
+    return Pose((plx, ply, plz), q_from_body_z_yaw(bz, q_yaw((qw, qx, qy, qz))))
 
 
 def poses_from_state(state: PhysicsState) -> tuple[Pose, Pose]:
     """Drone and load poses of a physics snapshot."""
-    p, q = state.drone_pos_ned_m, state.drone_q_wxyz
-    drone = Pose((float(p[0]), float(p[1]), float(p[2])), (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
-    return drone, _load_pose(state)
+    px, py, pz = state.drone_pos_ned_m.tolist()
+    qw, qx, qy, qz = state.drone_q_wxyz.tolist()
+    return Pose((px, py, pz), (qw, qx, qy, qz)), _load_pose(state)
 
 
 @dataclass(slots=True)
@@ -317,6 +319,8 @@ class FrameSource:
         )
         self._history: deque[tuple[float, tuple[Pose, Pose]]] = deque()
         self._last: tuple[Pose, Pose] | None = None
+        self._layouts: dict[tuple[Version, bool, bool, bool], _FrameLayout] = {}
+        self._body_ids = tuple(b.desc.body_id for b in self._bodies)
 
     @property
     def descriptions(self) -> tuple[RigidBodyDescription, ...]:
@@ -325,46 +329,20 @@ class FrameSource:
 
     def frame(self, frame_number: int, timestamp_s: float, drone: Pose, load: Pose) -> MocapFrame | None:
         """The frame emitted at ``timestamp_s`` (poses sampled ``latency_s`` earlier), or None if lost."""
-        c = self.cfg
-        self.stats.frames_built += 1
-        self._history.append((timestamp_s, (drone, load)))
-        t_sample = timestamp_s - c.latency_s
-        while len(self._history) > 1 and self._history[1][0] <= t_sample + 1e-9:
-            self._history.popleft()
-        sampled_t, sampled = self._history[0]
-        if self.frozen and self._last is not None:
-            noisy = self._last
-        else:
-            noisy = (self._noisy(sampled[0]), self._noisy(sampled[1]))
-            self._last = noisy
-        u = self._rng.random(3)
-        if u[0] < c.lost_frame_probability:
-            self.stats.frames_lost += 1
+        sample = self._sample(timestamp_s, drone, load)
+        if sample is None:
             return None
+        sampled_t, seen = sample
+        c = self.cfg
         bodies: list[RigidBodySample] = []
         markers: list[MarkerSample] = []
         marker_sets: list[tuple[str, tuple[Vec3, ...]]] = []
-        for k, (body, pose) in enumerate(zip(self._bodies, noisy, strict=True)):
-            if timestamp_s >= body.dropout_until_s and u[1 + k] < c.dropout_probability:
-                body.dropout_until_s = timestamp_s + c.dropout_duration_s
-                self.stats.dropouts_started += 1
-            valid = timestamp_s >= body.dropout_until_s
-            pts = tuple(
-                ned_to_optitrack(_add(pose.pos_ned_m, q_rotate(pose.q_wxyz, o))) for o in body.offsets_frd
-            )
+        for body, (valid, pos, q_xyzw, pts) in zip(self._bodies, seen, strict=True):
             if valid:
-                bodies.append(
-                    RigidBodySample(
-                        body.desc.body_id,
-                        ned_to_optitrack(pose.pos_ned_m),
-                        ned_quat_to_optitrack_xyzw(pose.q_wxyz),
-                        c.noise_pos_m,
-                        True,
-                    )
-                )
+                bodies.append(RigidBodySample(body.desc.body_id, pos, q_xyzw, c.noise_pos_m, True))
                 marker_sets.append((body.desc.name, pts))
                 markers.extend(
-                    MarkerSample((body.desc.body_id << 16) | (i + 1), p, params=0x08, residual_m=c.noise_pos_m)
+                    MarkerSample((body.desc.body_id << 16) | (i + 1), p, params=_MARKER_PARAMS, residual_m=c.noise_pos_m)
                     for i, p in enumerate(pts)
                 )
             else:
@@ -382,20 +360,186 @@ class FrameSource:
             transmit_ticks=_ticks(timestamp_s),
         )
 
-    def _noisy(self, pose: Pose) -> Pose:
+    def packet(
+        self, frame_number: int, timestamp_s: float, drone: Pose, load: Pose, version: Version = (4, 1)
+    ) -> bytes | None:
+        """``encode_frame(self.frame(...), version)`` without the intermediate objects; None if lost.
+
+        The same draws and counters as :meth:`frame`, the same bytes: the frame's
+        layout (which bodies are valid, how many markers) picks a precompiled
+        :class:`struct.Struct` (cached) and one ``pack`` writes the packet.
+        """
+        sample = self._sample(timestamp_s, drone, load)
+        if sample is None:
+            return None
+        sampled_t, seen = sample
         c = self.cfg
-        if c.noise_pos_m == 0.0 and c.noise_att_rad == 0.0:
-            return pose
-        n = self._rng.standard_normal(6).tolist()
+        omit = c.dropout_omits_body
+        key = (version, seen[0][0], seen[1][0], omit)
+        layout = self._layouts.get(key)
+        if layout is None:
+            layout = self._layouts[key] = _FrameLayout.build(self._bodies, key, version)
+        args = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 2**31, *layout.marker_sets_head]
+        for (valid, _pos, _q, pts), head in zip(seen, layout.marker_set_heads, strict=True):
+            args += head
+            if valid:
+                args += chain.from_iterable(pts)
+        args += layout.rigid_bodies_head
+        noise = c.noise_pos_m
+        body_ids = self._body_ids
+        for body_id, (valid, pos, q_xyzw, _pts) in zip(body_ids, seen, strict=True):
+            if valid:
+                args += (body_id, *pos, *q_xyzw, noise, 1)
+            elif not omit:
+                args += (body_id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0)
+        args += layout.labeled_markers_head
+        for body_id, (valid, _pos, _q, pts) in zip(body_ids, seen, strict=True):
+            if valid:
+                base_id = body_id << 16
+                for i, (x, y, z) in enumerate(pts, 1):
+                    args += (base_id | i, x, y, z, MARKER_SIZE_M, _MARKER_PARAMS, noise)
+        mid_ticks = _ticks(sampled_t)
+        args += (*layout.trailer_head, 0, 0, sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s))
+        if layout.v41:
+            secs = int(sampled_t)
+            args += (secs & 0xFFFFFFFF, int((sampled_t - secs) * 2**32) & 0xFFFFFFFF, 0, 0)
+        else:
+            args += (0, 0)
+        return layout.struct.pack(*args)
+
+    def _sample(
+        self, timestamp_s: float, drone: Pose, load: Pose
+    ) -> tuple[float, tuple[_Seen, _Seen]] | None:
+        """Latency, noise, freezing, lost frames and dropouts for one frame (the rng draws).
+
+        Returns the sample instant and, per body (drone, load), whether it is
+        tracked, its position and quaternion in OptiTrack axes and its markers;
+        None for a lost frame.
+        """
+        c = self.cfg
+        self.stats.frames_built += 1
+        history = self._history
+        history.append((timestamp_s, (drone, load)))
+        t_sample = timestamp_s - c.latency_s
+        while len(history) > 1 and history[1][0] <= t_sample + 1e-9:
+            history.popleft()
+        sampled_t, sampled = history[0]
+        if self.frozen and self._last is not None:
+            noisy = self._last
+        else:
+            if c.noise_pos_m == 0.0 and c.noise_att_rad == 0.0:
+                noisy = sampled
+            else:
+                # one draw of 12 normals is the same stream as two draws of 6 (drone, then load)
+                n = self._rng.standard_normal(12).tolist()
+                noisy = (self._noisy(sampled[0], n, 0), self._noisy(sampled[1], n, 6))
+            self._last = noisy
+        u0, u1, u2 = self._rng.random(3).tolist()
+        if u0 < c.lost_frame_probability:
+            self.stats.frames_lost += 1
+            return None
+        seen: list[_Seen] = []
+        for body, pose, u in ((self._bodies[0], noisy[0], u1), (self._bodies[1], noisy[1], u2)):
+            if timestamp_s >= body.dropout_until_s and u < c.dropout_probability:
+                body.dropout_until_s = timestamp_s + c.dropout_duration_s
+                self.stats.dropouts_started += 1
+            if timestamp_s < body.dropout_until_s:
+                seen.append(_UNSEEN)
+                continue
+            # marker = pos + R(q) offset (q_rotate's arithmetic), then NED -> Y-up axes
+            px, py, pz = pose.pos_ned_m
+            w, x, y, z = pose.q_wxyz
+            pts: list[Vec3] = []
+            for vx, vy, vz in body.offsets_frd:
+                tx = 2.0 * (y * vz - z * vy)
+                ty = 2.0 * (z * vx - x * vz)
+                tz = 2.0 * (x * vy - y * vx)
+                pts.append((
+                    px + (vx + w * tx + (y * tz - z * ty)),
+                    -(pz + (vz + w * tz + (x * ty - y * tx))),
+                    py + (vy + w * ty + (z * tx - x * tz)),
+                ))  # fmt: skip
+            seen.append((True, (px, -pz, py), (x, -z, y, w), tuple(pts)))
+        return sampled_t, (seen[0], seen[1])
+
+    def _noisy(self, pose: Pose, n: list[float], i: int) -> Pose:
+        """``pose`` perturbed by the standard normals ``n[i:i + 6]`` (position, then a small rotation)."""
+        c = self.cfg
         p = pose.pos_ned_m
-        pos = (p[0] + c.noise_pos_m * n[0], p[1] + c.noise_pos_m * n[1], p[2] + c.noise_pos_m * n[2])
-        a = [c.noise_att_rad * x for x in n[3:]]
-        angle = math.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
+        sp = c.noise_pos_m
+        pos = (p[0] + sp * n[i], p[1] + sp * n[i + 1], p[2] + sp * n[i + 2])
+        sa = c.noise_att_rad
+        a0, a1, a2 = sa * n[i + 3], sa * n[i + 4], sa * n[i + 5]
+        angle = math.sqrt(a0**2 + a1**2 + a2**2)
         if angle < 1e-15:
             return Pose(pos, pose.q_wxyz)
         s = math.sin(0.5 * angle) / angle
-        dq = (math.cos(0.5 * angle), a[0] * s, a[1] * s, a[2] * s)
+        dq = (math.cos(0.5 * angle), a0 * s, a1 * s, a2 * s)
         return Pose(pos, q_normalize(q_mul(pose.q_wxyz, dq)))
+
+
+_Seen = tuple[bool, Vec3, tuple[float, float, float, float], tuple[Vec3, ...]]
+"""One body in one frame: tracked, position and quaternion (x, y, z, w) in OptiTrack axes, markers."""
+_UNSEEN: _Seen = (False, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), ())
+_MARKER_PARAMS = 0x08
+
+
+@dataclass(frozen=True, slots=True)
+class _FrameLayout:
+    """A precompiled NAT_FRAMEOFDATA for one layout: the struct and its constant fields.
+
+    The layout is (version, drone tracked, load tracked, dropped bodies omitted);
+    the byte layout is :func:`encode_frame`'s, section by section.
+    """
+
+    struct: struct.Struct
+    payload_bytes: int
+    marker_sets_head: tuple[int, ...]
+    marker_set_heads: tuple[tuple[bytes | int, ...], ...]
+    rigid_bodies_head: tuple[int, ...]
+    labeled_markers_head: tuple[int, ...]
+    trailer_head: tuple[int, ...]
+    v41: bool
+
+    @staticmethod
+    def build(bodies: Sequence[_Body], key: tuple[Version, bool, bool, bool], version: Version) -> _FrameLayout:
+        _, drone_valid, load_valid, omit = key
+        v41 = _v41(version)
+        empty = "ii" if v41 else "i"
+        zeros: tuple[int, ...] = (0, 0) if v41 else (0,)
+
+        def head(count: int, fmt: str) -> tuple[str, tuple[int, ...]]:
+            size = struct.calcsize("<" + fmt)
+            return (empty, (count, size) if v41 else (count,))
+
+        n_pts = [len(b.offsets_frd) if valid else 0 for b, valid in zip(bodies, (drone_valid, load_valid), strict=True)]
+        names = [_cstr(b.desc.name) for b in bodies]
+        set_fmts = [f"{len(name)}si" + "3f" * n for name, n in zip(names, n_pts, strict=True)]
+        ms_fmt = "".join(set_fmts)
+        n_bodies = sum(1 for valid in (drone_valid, load_valid) if valid or not omit)
+        rb_fmt = "i3f4ffh" * n_bodies
+        n_markers = sum(n_pts)
+        lm_fmt = "i3ffhf" * n_markers
+        ms_head_fmt, ms_head = head(len(bodies), ms_fmt)
+        rb_head_fmt, rb_head = head(n_bodies, rb_fmt)
+        lm_head_fmt, lm_head = head(n_markers, lm_fmt)
+        payload = (
+            "i" + ms_head_fmt + ms_fmt + empty  # frame number, marker sets, legacy markers
+            + rb_head_fmt + rb_fmt + empty + (empty if v41 else "")  # rigid bodies, skeletons, (assets)
+            + lm_head_fmt + lm_fmt + empty + empty  # labeled markers, force plates, devices
+            + "IIdQQQ" + ("II" if v41 else "") + "hi"
+        )  # fmt: skip
+        # the empty sections' zero counts (and sizes) are constants: folded into the heads
+        return _FrameLayout(
+            struct=struct.Struct("<HH" + payload),
+            payload_bytes=struct.calcsize("<" + payload),
+            marker_sets_head=ms_head,
+            marker_set_heads=tuple((name, n) for name, n in zip(names, n_pts, strict=True)),
+            rigid_bodies_head=zeros + rb_head,
+            labeled_markers_head=zeros + (zeros if v41 else ()) + lm_head,
+            trailer_head=zeros + zeros,  # force plates, devices
+            v41=v41,
+        )
 
 
 def _add(a: Vec3, b: Vec3) -> Vec3:
@@ -501,10 +645,9 @@ class NatNetServer:
             if load_pose is None:
                 raise ValueError("send_frame needs the load pose with an explicit drone pose")
             drone, load = drone_pose, load_pose
-        frame = self.source.frame(frame_number, timestamp_s, drone, load)
-        if frame is None:
+        packet = self.source.packet(frame_number, timestamp_s, drone, load, self.version)
+        if packet is None:
             return False
-        packet = encode_frame(frame, self.version)
         self._last_frame = packet
         if self._data is None or self._target is None:
             return False
