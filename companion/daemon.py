@@ -184,7 +184,10 @@ class Daemon:
                     tg.create_task(self._log_writer_loop(), name="log-writer")
                     if status_pub is not None:
                         tg.create_task(self._status_loop(status_pub), name="status")
-                    await self._done.wait()
+                    while not self._done.is_set():  # bounded waits, the mission is not
+                        with contextlib.suppress(TimeoutError):
+                            async with asyncio.timeout(1.0):
+                                await self._done.wait()
                     raise _StopError
             except* _StopError:
                 pass

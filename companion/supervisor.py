@@ -88,6 +88,8 @@ class Event(enum.Enum):
     """Refusal before take-off (preflight, arming)."""
     DISARMED = "disarmed"
     """The vehicle disarmed while the companion believed it airborne."""
+    GAVE_UP = "gave_up"
+    """Landing not confirmed in time: the companion stops, the autopilot keeps landing."""
 
 
 class AbortReason(enum.Enum):
@@ -148,6 +150,7 @@ TRANSITIONS: dict[tuple[Phase, Event], Phase] = {
     **{(p, Event.ABORT): Phase.HOLD for p in _ACTIVE},
     **{(p, Event.ABORT_LAND): Phase.LAND for p in (*_ACTIVE, Phase.HOLD)},
     **{(p, Event.DISARMED): Phase.IDLE for p in _AIRBORNE},
+    (Phase.LAND, Event.GAVE_UP): Phase.IDLE,
 }
 """The whole phase machine. Anything not listed keeps the phase."""
 
@@ -375,6 +378,9 @@ def derive_event(
     if ph is Phase.PREFLIGHT:
         if obs.preflight_ok is False:
             return Event.REFUSED, AbortReason.PREFLIGHT_FAILED, obs.preflight_message
+        if obs.link_up and (obs.armed or not obs.landed):
+            detail = "the vehicle is already armed or in the air: not taking it over"
+            return Event.REFUSED, AbortReason.PREFLIGHT_FAILED, detail
         lo, hi = p.validity.mass_ratio
         if not _inside(est.mass_ratio, p.validity.mass_ratio):
             detail = f"mass ratio {est.mass_ratio:.4f} outside [{lo:.4f}, {hi:.4f}]"
@@ -382,7 +388,11 @@ def derive_event(
         if obs.preflight_ok and est.drone_valid and obs.link_up:
             return Event.PREFLIGHT_OK, None, obs.preflight_message
         if since > p.preflight_timeout_s:
-            why = "no drone pose from motion capture" if not est.drone_valid else "no preflight result"
+            why = (
+                "no drone pose from motion capture"
+                if not est.drone_valid
+                else "no preflight result"
+            )
             return Event.REFUSED, AbortReason.PREFLIGHT_FAILED, why
         return None
     if ph is Phase.ARM:
@@ -426,6 +436,9 @@ def derive_event(
     if ph is Phase.LAND:
         if obs.landed and not obs.armed:
             return Event.LANDED, None, ""
+        if since > p.land_timeout_s:
+            detail = f"landing not confirmed within {p.land_timeout_s:.0f} s: the autopilot keeps landing"
+            return Event.GAVE_UP, AbortReason.TIMEOUT, detail
         return None
     return None  # pragma: no cover
 

@@ -56,6 +56,7 @@ EXPECTED_TABLE = [
     (Phase.SWING, Event.DISARMED, Phase.IDLE),
     (Phase.HOLD, Event.DISARMED, Phase.IDLE),
     (Phase.LAND, Event.DISARMED, Phase.IDLE),
+    (Phase.LAND, Event.GAVE_UP, Phase.IDLE),
 ]
 
 
@@ -235,7 +236,7 @@ FAILSAFES = [
     ),
     (
         Phase.PREFLIGHT,
-        {"preflight_ok": True, "mass_ratio": 0.3},
+        {"preflight_ok": True, "mass_ratio": 0.3, "armed": False, "landed": True},
         Event.REFUSED,
         Phase.IDLE,
         AbortReason.MASS_RATIO_OUT_OF_RANGE,
@@ -256,7 +257,22 @@ FAILSAFES = [
     ),
     (
         Phase.PREFLIGHT,
-        {"stale": 30, "t": 30.0},
+        {"stale": 30, "t": 30.0, "armed": False, "landed": True},
+        Event.REFUSED,
+        Phase.IDLE,
+        AbortReason.PREFLIGHT_FAILED,
+    ),
+    (Phase.LAND, {"t": 70.0}, Event.GAVE_UP, Phase.IDLE, AbortReason.TIMEOUT),
+    (
+        Phase.PREFLIGHT,
+        {"preflight_ok": True, "armed": True, "landed": True},
+        Event.REFUSED,
+        Phase.IDLE,
+        AbortReason.PREFLIGHT_FAILED,
+    ),
+    (
+        Phase.PREFLIGHT,
+        {"preflight_ok": True, "armed": False, "landed": False},
         Event.REFUSED,
         Phase.IDLE,
         AbortReason.PREFLIGHT_FAILED,
@@ -279,7 +295,7 @@ def test_failsafe(
     t = float(overrides.pop("t", 2.0))  # type: ignore[arg-type]
     s = in_phase(phase, t=0.0, last_good_t_s=1.99)
     s, d = supervisor_step(s, obs(t, **overrides), sup_params)
-    assert (d.event, d.phase, d.reason) == (event, expected, reason)
+    assert (d.event, d.phase, d.reason) == (event, expected, reason), d.detail
     assert s.abort is reason
     if expected is Phase.HOLD:
         assert s.hold_ned_m is not None and np.all(np.isfinite(s.hold_ned_m))
