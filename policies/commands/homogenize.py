@@ -92,12 +92,29 @@ def run(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - started
     print(_render(report, elapsed))
     if args.json is not None:
-        command = "policies homogenize " + " ".join(shlex.quote(a) for a in sys.argv[2:])
-        doc = report.to_json(command=command, seed=args.seed)
+        doc = report.to_json(command=_command(args), seed=args.seed)
         doc["wall_time_s"] = elapsed
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(doc, indent=2) + "\n")
     return 1 if args.strict and not report.verified else 0
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line that reproduces this run, every search option explicit."""
+    parts = ["policies", "homogenize", args.problem]
+    for group in args.vary or ():
+        parts += ["--vary", group]
+    if args.factors:
+        parts += ["--factors", *(f"{f:g}" for f in args.factors)]
+    parts += [
+        "--seed", str(args.seed), "--population", str(args.population),
+        "--generations", str(args.generations), "--patience", str(args.patience),
+        "--restarts", str(args.restarts), "--target-cost", f"{args.target_cost:g}",
+        "--time-budget-s", f"{args.time_budget_s:g}", "--tolerance", f"{args.tolerance:g}",
+    ]
+    if args.joint:
+        parts.append("--joint")
+    return " ".join(shlex.quote(p) for p in parts)
 
 
 def _render(report: object, elapsed_s: float) -> str:

@@ -220,6 +220,7 @@ def test_cli_reports_and_writes_json(tmp_path: Path, capsys: pytest.CaptureFixtu
     doc = json.loads(out.read_text())
     assert doc["schema_version"] == 1 and doc["verified"] is True and doc["seed"] == 0
     assert doc["slots"][0]["expression"] == "m"
+    assert doc["command"].startswith("policies homogenize pendulum --vary m --seed 0 --population 20")
 
 
 def test_cli_bad_input_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
