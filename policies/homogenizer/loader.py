@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import os
 import sys
 from collections.abc import Callable
@@ -106,8 +107,6 @@ def _import(module_name: str) -> ModuleType:
 
 
 def _takes_no_arguments(fn: Callable[..., Any]) -> bool:
-    import inspect
-
     try:
         sig = inspect.signature(fn)
     except (TypeError, ValueError):
@@ -122,7 +121,7 @@ def _takes_no_arguments(fn: Callable[..., Any]) -> bool:
 def _from_module_constants(spec: str, module: ModuleType, simulate: Callable[..., Any]) -> HomogenizationProblem:
     for required in ("PARAMS", "GAINS"):
         if not hasattr(module, required):
-            raise ValueError(f"{spec}: the module must define {required} (see policies homogenize --help)")
+            raise ValueError(f"{spec}: the module must define {required} (see policies.homogenizer.loader)")
     params = module.PARAMS
     if not isinstance(params, dict):
         raise ValueError(f"{spec}: PARAMS must be a dict of parameter names to nominal values")

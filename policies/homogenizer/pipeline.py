@@ -15,6 +15,7 @@ trees), next to the untransformed loop and the problem's reference.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -190,7 +191,7 @@ def homogenize(
     for batch in batches:
         spent = clock() - start
         budget = max(st.time_budget_s - spent, 1e-3)
-        sub = SearchSettings(**{**{f: getattr(st, f) for f in st.__slots__}, "time_budget_s": budget})
+        sub = dataclasses.replace(st, time_budget_s=budget)
         label = "all" if joint else ",".join(batch[0].group)
 
         def progress(g: Generation, label: str = label) -> None:
