@@ -186,6 +186,16 @@ def homogenize(
     chosen = tuple(dict.fromkeys(c.group for c in all_cases))
     used_factors = tuple(dict.fromkeys(c.factor for c in all_cases))
     names = list(problem.params)
+    if not joint:
+        owner: dict[str, str] = {}
+        for g in chosen:
+            for n in g:
+                if n in owner:
+                    raise ValueError(
+                        f"parameter {n!r} is in two groups ({owner[n]!r} and {','.join(g)!r}): the "
+                        "per-group coefficients would multiply it twice; use disjoint groups or --joint"
+                    )
+                owner[n] = ",".join(g)
     batches = [all_cases] if joint else [tuple(c for c in all_cases if c.group == g) for g in chosen]
     results: list[SearchResult] = []
     for batch in batches:

@@ -200,6 +200,8 @@ def test_bad_parameters_give_clear_errors(tmp_path: Path) -> None:
         make_cases(problem, [["mu"]])
     with pytest.raises(ValueError, match="factors must be positive and != 1"):
         make_cases(problem, factors=[1.0])
+    with pytest.raises(ValueError, match="parameter 'm' is in two groups"):
+        homogenize(problem, np.random.default_rng(0), groups=[["m"], ["m", "l"]])
     bad = tmp_path / "bad.py"
     bad.write_text(USER_MODEL.replace('"m": 1.0', '"m": -1.0'))
     with pytest.raises(ValueError, match="parameter m must be positive"):
