@@ -10,7 +10,9 @@ encoding and the .tlog tap. The headline numbers have the vehicle in the same pr
 ``sitl-mock`` as a separate process and the synchronous core alone (no event loop)
 are reported beside them.
 
-Prints ONE JSON object. Target: p99 <= 0.5 ms. Usage: ``python bench/companion_latency.py
+Prints ONE JSON object. Target: p99 <= 0.5 ms. On a shared machine the wall-clock tails are
+the scheduler's (other processes preempt this one); ``core_only_cpu`` is the same work in
+thread CPU time, which they cannot inflate, and ``load_average_1min`` says how busy it was. Usage: ``python bench/companion_latency.py
 [--frames 10000]``.
 """
 
@@ -151,7 +153,7 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
     return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d}
 
 
-def core_only(d: Daemon, n_frames: int) -> list[float]:
+def core_only(d: Daemon, n_frames: int) -> tuple[list[float], list[float]]:
     """The synchronous core on synthetic swing frames: pipeline.step + encode + sendto (loopback)."""
     import socket
 
@@ -166,7 +168,9 @@ def core_only(d: Daemon, n_frames: int) -> list[float]:
                                       last_good_pos_ned_m=start, last_good_t_s=0.0)  # fmt: skip
     pipe._on_enter(
         Phase.SWING,
-        pipe.estimator.update(0.0, start, np.array([1.0, 0, 0, 0]), start + np.array([0.0, 0.0, 0.5])),
+        pipe.estimator.update(
+            0.0, start, np.array([1.0, 0, 0, 0]), start + np.array([0.0, 0.0, 0.5])
+        ),
     )
     mav = make_codec(1, 191)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -176,12 +180,14 @@ def core_only(d: Daemon, n_frames: int) -> list[float]:
     view = VehicleView(True, True, True, False)
     rng = np.random.default_rng(1)
     out: list[float] = []
+    cpu: list[float] = []
     q = np.array([1.0, 0.0, 0.0, 0.0])
     for k in range(1, n_frames + 1):
         t = k / 250.0
         th = 0.3 * math.sin(4.43 * t)
         p = start + np.array([0.2 * math.sin(0.5 * t), 0.0, 0.0]) + rng.normal(0, 5e-4, 3)
         load = p + 0.5 * np.array([-math.sin(th), 0.0, math.cos(th)])
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         res = pipe.step(FrameInput(t, k, p, q, load), view)
         sp = res.setpoint
@@ -189,6 +195,7 @@ def core_only(d: Daemon, n_frames: int) -> list[float]:
                                                        *sp.vel_ned_m_s, *sp.acc_ned_m_s2, 0.0, 0.0)  # type: ignore[union-attr]  # fmt: skip
         sock.sendto(msg.pack(mav), addr)
         out.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         pipe.finish(FrameInput(t, k, p, q, load))
         if k % 512 == 0:
             while True:
@@ -199,7 +206,7 @@ def core_only(d: Daemon, n_frames: int) -> list[float]:
                     break
     sock.close()
     sink.close()
-    return out
+    return out, cpu
 
 
 def main() -> int:
@@ -210,7 +217,7 @@ def main() -> int:
         inproc = asyncio.run(measure(args.frames, Path(tmp) / "a", separate_process=False))
         sep = asyncio.run(measure(args.frames, Path(tmp) / "b", separate_process=True))
         d = inproc["daemon"]
-        core = core_only(d, args.frames)  # type: ignore[arg-type]
+        core, core_cpu = core_only(d, args.frames)  # type: ignore[arg-type]
     lat: list[float] = inproc["lat"]  # type: ignore[assignment]
     swing: list[float] = inproc["swing"]  # type: ignore[assignment]
     full = percentiles_ms(lat)
@@ -233,6 +240,8 @@ def main() -> int:
             "vehicle, so the OS scheduler's context switch lands inside the window",
         },
         "core_only": {**percentiles_ms(core), "what": "FlightPipeline.step + encode + sendto, swing phase, no event loop"},
+        "core_only_cpu": {**percentiles_ms(core_cpu), "what": "the same frames in CPU time of the thread "
+                          "(time.thread_time): the compute itself, without the preemption a shared machine adds"},
         "policy": inproc["source"],
         "load_average_1min": round(os.getloadavg()[0], 2),
         "cpus": os.cpu_count(),

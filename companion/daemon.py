@@ -162,8 +162,9 @@ class Daemon:
         return await MavlinkLink.open(link_cfg, self.clock, tlog=self._tlog)
 
     async def run(self) -> int:
-        """Fly one mission: 0 when it ended without an abort, 1 after an abort, 2 on a failure to start."""
+        """Fly one mission: 0 without an abort, 1 after an abort, 2 when it could not start or failed."""
         loop = asyncio.get_running_loop()
+        failed = False
         self._open_logs()
         status_pub = StatusPublisher(self.cfg.status.address) if self.cfg.status.enabled else None
         try:
@@ -191,6 +192,11 @@ class Daemon:
                     raise _StopError
             except* _StopError:
                 pass
+            except* Exception as group:  # a task failed: land (finally) and report, never hang
+                failure = group.exceptions[0]
+                log.error("task failed: %r", failure, exc_info=failure)
+                self.exit_reason = f"internal error in a task: {failure!r}"
+                failed = True
         except (OSError, LinkError, TimeoutError) as exc:
             self.exit_reason = f"could not start: {exc}"
             log.error("%s", self.exit_reason)
@@ -200,6 +206,8 @@ class Daemon:
                 for sig in (signal.SIGINT, signal.SIGTERM):
                     loop.remove_signal_handler(sig)
             await self._shutdown(status_pub)
+        if failed or self.counters["control_errors"]:
+            return 2
         abort = self.pipeline.supervisor.abort
         self.exit_reason = self.exit_reason or (
             "mission complete" if abort is None else abort.message
