@@ -25,13 +25,15 @@ Reward (normalized units for every variant, so that returns compare). Let d be
 the load's distance to T (units of l) and d_min its running minimum. The first
 swing ends at the first forward-swing peak (the load has swung ahead,
 theta < 0 and theta' < 0, and theta' turns >= 0), or at tau = 10.
-* during the first swing: ``K (d_min_before - d_min_after)``: the return is
-  ``K (d_0 - closest approach)``, exactly the evaluation's metric;
+* during the first swing: ``K (d_before - d_after)`` (a potential-based, dense
+  reward): its sum is ``K (d_0 - d_end)``, d_end the distance when the first swing
+  ends, i.e. at the forward peak, where the load should be exactly at T (a
+  first version rewarding only new minima of d learned more slowly);
 * after it: ``-w dt_tau (|x_nd - D| + |theta| + 0.3 |theta_rate_nd| + 0.3 |x_rate_nd|)``
   (settle at D with the load hanging);
 * always: ``-c dt_tau (u / u_max)^2``.
-That reward depends on the phase and on d_min, which the actor does not see:
-both are privileged critic features (``[first_swing_over, d_min, tau / 20]``,
+That reward depends on the phase, which the actor does not see: it and
+d_min are privileged critic features (``[first_swing_over, d_min, tau / 20]``,
 plus l under DR), which keeps the critic's problem Markov.
 """
 
@@ -136,6 +138,7 @@ class SlungLoadBatchEnv:
         self._lag_tau: F64 = np.zeros(n)
         self._u_lag: F64 = np.zeros(n)
         self._dmin: F64 = np.zeros(n)
+        self._d_prev: F64 = np.zeros(n)
         self._over = np.zeros(n, dtype=bool)
         self._ahead = np.zeros(n, dtype=bool)
         self._tau: F64 = np.zeros(n)
@@ -217,6 +220,7 @@ class SlungLoadBatchEnv:
         self._lag_tau = rng.uniform(lo, hi, n) if hi > 0.0 else np.zeros(n)
         self._u_lag = np.zeros(n)
         self._dmin = self.load_distance_nd()
+        self._d_prev = self._dmin.copy()
         self._over = np.zeros(n, dtype=bool)
         self._ahead = np.zeros(n, dtype=bool)
         self._tau = np.zeros(n)
@@ -269,9 +273,9 @@ class SlungLoadBatchEnv:
         z = self.z()
         d = self.load_distance_nd()
         in_first = ~self._over
-        new_min = np.minimum(self._dmin, d)
-        reward = np.where(in_first, c.reward_k * (self._dmin - new_min), 0.0)
-        self._dmin = np.where(in_first, new_min, self._dmin)
+        reward = np.where(in_first, c.reward_k * (self._d_prev - d), 0.0)
+        self._d_prev = d
+        self._dmin = np.where(in_first, np.minimum(self._dmin, d), self._dmin)
         settle = (np.abs(z[:, 2] - c.step_nd) + np.abs(z[:, 0]) + 0.3 * np.abs(z[:, 1])
                   + 0.3 * np.abs(z[:, 3]))
         reward = reward - np.where(self._over, c.reward_settle_w * dt_tau * settle, 0.0)

@@ -72,20 +72,24 @@ def test_force_limit_matches_accel_limit() -> None:
     assert env.action_limit == pytest.approx(0.5 / MASS_RATIO)
 
 
-def test_first_swing_return_is_the_closest_approach() -> None:
+def test_first_swing_return_is_the_distance_at_the_peak() -> None:
     env = SlungLoadBatchEnv(SlungLoadEnvConfig(n_envs=2, reward_effort_c=0.0,
                                                reward_settle_w=0.0))
     env.reset(np.random.default_rng(0))
     d0 = env.load_distance_nd()[0]
     assert d0 == pytest.approx(math.hypot(TARGET_ND[0], 1.0 - TARGET_ND[1]))
     total = np.zeros(2)
+    d_end = d0
     for k in range(226):
         a = 0.5 if k < 20 else (-0.5 if k < 40 else 0.0)
+        was_first = not env.first_swing_over[0]
         _, r = env.step(np.full((2, 1), a))
         total += r
+        if was_first:
+            d_end = env.load_distance_nd()
     assert env.first_swing_over.all()
-    np.testing.assert_allclose(total, 10.0 * (d0 - env.closest_approach_nd), rtol=1e-9)
-    assert env.closest_approach_nd[0] < 0.2
+    np.testing.assert_allclose(total, 10.0 * (d0 - d_end), rtol=1e-9)
+    assert env.closest_approach_nd[0] < 0.2 and np.all(env.closest_approach_nd <= d_end)
 
 
 def test_plain_env_observes_metres_and_target_offset() -> None:
