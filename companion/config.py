@@ -529,6 +529,8 @@ def _build(cls: type[T], data: Any, path: str) -> T:
 
 def config_from_dict(data: Mapping[str, Any] | None) -> CompanionConfig:
     """Build and check a configuration from parsed YAML (``None`` = all defaults)."""
+    if data is not None and not isinstance(data, Mapping):
+        raise ConfigError(f"the file: expected a mapping of keys, got {type(data).__name__}")
     if data is not None and "schema_version" not in data:
         raise ConfigError(
             f"schema_version: missing (this companion reads schema_version {SCHEMA_VERSION})"
@@ -543,6 +545,8 @@ def load_config(path: Path | str) -> CompanionConfig:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the file ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -1,133 +1,160 @@
-"""The fault campaign file (``flights/faults.yaml``) and its table: expected vs observed reactions.
+"""The fault campaign (``flights/faults.yaml``): one trial per fault, expected vs observed reactions.
 
-A fault campaign is one base campaign (the :mod:`flights.spec` schema, without
-``faults``) and a list of cases; each case is one fault and its expectation::
+``flights/faults.yaml`` is an ordinary campaign file (:mod:`flights.spec`) whose
+``faults`` list holds every case. ``companion faults FILE --sim`` flies each fault
+alone, as its own one-trial campaign named after the case (``companion fly FILE
+--sim`` would apply all of them to every trial at once). The expected reaction of
+each case is derived here from the thresholds the trial actually flies with (the
+companion configuration :func:`flights.trial.companion_config` builds, the
+vehicle's PX4 parameters), not typed in:
 
-    schema_version: 1
-    name: faults
-    campaign: {policy: slung_load_accel, cables_m: [0.5], trials: 1, seed: 21}
-    cases:
-      - name: mocap_dropout_500ms_swing
-        fault: {kind: mocap_dropout, at_phase: swing, duration_s: 0.5}
-        expect: [mocap_stale]          # the supervisor's first AbortReason value(s), or none
-        expect_vehicle: [none]         # the vehicle's first failsafe tag(s) (offboard, position, ...)
+* mocap dropout/freeze in an active phase (take-off .. swing): ``mocap_stale`` once
+  it lasts ``safety.stale_frames_hold`` frames (either outcome within one control
+  tick of that threshold), none if shorter; in ``hold`` ``mocap_lost`` only if it
+  outlasts ``stale_s_land`` before the hold ends; in ``land`` none. The vehicle: a
+  position failsafe only without GNSS (``SYS_HAS_GPS = 0``) once vision is silent
+  for ``VISION_LOSS_S``;
+* link loss: ``link_lost`` once it outlasts ``link.link_lost_after_s``; the
+  vehicle's ``offboard`` failsafe once it outlasts ``COM_OF_LOSS_T``;
+* packet loss ``p``: none, or ``link_lost`` too when ``p`` makes every HEARTBEAT
+  of a ``link_lost_after_s`` window likely enough to be lost during the trial;
+* corrupted bytes, a NaN policy, a cable change inside the policy's validity: none
+  (counted rejections, the action replaced by 0, the measured length flown);
+* SIGKILL of the companion: the vehicle's ``offboard`` failsafe.
 
-Each case flies as its own campaign (named after the case). A case's row says
-what was expected, what was observed (the supervisor's first abort after the
-fault, the phases that followed, the vehicle's failsafe and action), the time to
-react, whether both logs survived, and whether the vehicle was left in a defined
-behaviour: the mission ended with the companion idle and the vehicle disarmed,
-or (companion killed) the vehicle's offboard-loss failsafe acted within
+A case's row: expected, observed (the supervisor's first abort after the fault,
+the phases that followed, the vehicle's failsafe and action), the time to react,
+whether both logs survived, and whether the vehicle was left in a defined
+behaviour: the companion idle and the vehicle disarmed at the end, or (companion
+killed) the vehicle's failsafe within ``COM_OF_LOSS_T`` and its action within
 ``COM_OF_LOSS_T + COM_FAIL_ACT_T``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
-import yaml
-
-from companion.supervisor import AbortReason
 from flights.fault_process import failsafe_in_time
 from flights.faults import logs_survived
 from flights.results import TrialResult
-from flights.spec import CampaignSpec, SpecError, parse_campaign
+from flights.spec import CampaignSpec, FaultSpec, load_campaign
 
-REACTIONS = ("none", *(r.value for r in AbortReason))
-VEHICLE_FAILSAFES = ("none", "offboard", "position", "geofence", "terminate")
+ACTIVE_PHASES = ("takeoff", "go_to_start", "settle", "swing")
+VISION_LOSS_S = 0.5
+"""The mock autopilot's vision timeout without GNSS (``sitl_mock.autopilot.VISION_LOSS_S``)."""
+CONTROL_TICK_S = 0.02
+"""The daemon's synthetic tick period while frames are missing (the resolution of mocap staleness)."""
 
 
 @dataclass(frozen=True, slots=True)
 class FaultCase:
-    """One case: the fault, and the reactions that count as expected."""
+    """One case: its name, the fault, and the reactions that count as expected."""
 
     name: str
-    fault: Mapping[str, Any]
+    fault: FaultSpec
     expect: tuple[str, ...]
     expect_vehicle: tuple[str, ...]
 
 
+def case_name(f: FaultSpec) -> str:
+    """``mocap_dropout_500ms_swing``, ``link_loss_10s_swing``, ``packet_loss_30pct_takeoff``, ..."""
+    when = f.at_phase if f.at_phase is not None else f"t{f.at_s:g}s"
+    size = {
+        "mocap_dropout": f"{1000 * f.duration_s:g}ms", "mocap_freeze": f"{1000 * f.duration_s:g}ms",
+        "link_loss": f"{f.duration_s:g}s", "packet_loss": f"{100 * f.value:g}pct",
+        "corrupt_bytes": f"{100 * f.value:g}pct", "cable_change": f"{f.value:g}m",
+    }.get(f.kind)  # fmt: skip
+    return "_".join(x for x in (f.kind, size, when) if x)
+
+
+def _thresholds(spec: CampaignSpec) -> SimpleNamespace:
+    """The thresholds a trial of ``spec`` flies with (its real companion config and vehicle params)."""
+    from flights.trial import TrialJob, companion_config, vehicle_config
+    from policies.artifacts import ManifestError, load_manifest
+    from sitl_mock.params import ParamStore
+    from sitl_mock.vehicle_config import px4_params
+
+    job = TrialJob(spec, 0, spec.cables_m[0], spec.load_masses_kg[0], spec.seed)
+    where = SimpleNamespace(mavlink_address=("127.0.0.1", 9), natnet_command_address=("127.0.0.1", 9))
+    cfg = companion_config(job, where, Path("."))  # type: ignore[arg-type]
+    params = ParamStore(dict(px4_params(vehicle_config(job))))
+    zoo = Path(spec.policy_dir) if spec.policy_dir else Path(__file__).resolve().parents[1] / "policies" / "zoo"
+    try:
+        validity = tuple(load_manifest(zoo / spec.policy).validity.get("cable_length_m", (0.0, math.inf)))
+    except ManifestError:
+        validity = (0.0, math.inf)
+    return SimpleNamespace(
+        stale_s=cfg.safety.stale_frames_hold / cfg.mocap.rate_hz, stale_land_s=cfg.safety.stale_s_land,
+        hold_s=cfg.mission.hold_s, link_lost_s=cfg.link.link_lost_after_s, heartbeat_hz=cfg.link.heartbeat_hz,
+        of_loss_s=float(params["COM_OF_LOSS_T"]), has_gps=params.get_int("SYS_HAS_GPS") == 1,
+        max_trial_s=spec.max_trial_s, cable_validity=validity,
+    )  # fmt: skip
+
+
+def expected(f: FaultSpec, spec: CampaignSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(supervisor reactions, vehicle failsafes) that count as expected; see the module docstring."""
+    th = _thresholds(spec)
+    d, kind, phase = f.duration_s, f.kind, f.at_phase
+    if kind in ("mocap_dropout", "mocap_freeze"):
+        if phase in ACTIVE_PHASES:
+            if abs(d - th.stale_s) <= CONTROL_TICK_S:
+                comp: tuple[str, ...] = ("none", "mocap_stale")
+            else:
+                comp = ("mocap_stale",) if d > th.stale_s else ("none",)
+        elif phase == "hold" and d >= th.stale_land_s and th.hold_s > th.stale_land_s:
+            comp = ("mocap_lost",)
+        else:
+            comp = ("none",)
+        lost = not th.has_gps and d >= VISION_LOSS_S and kind == "mocap_dropout"
+        return comp, ("position",) if lost else ("none",)
+    if kind == "link_loss":
+        return ("link_lost",) if d > th.link_lost_s else ("none",), ("offboard",) if d > th.of_loss_s else ("none",)
+    if kind == "packet_loss":
+        n_heartbeats = max(1, int(th.link_lost_s * th.heartbeat_hz))
+        windows = th.max_trial_s / th.link_lost_s
+        likely = windows * f.value**n_heartbeats >= 0.01
+        return ("none", "link_lost") if likely else ("none",), ("none",)
+    if kind == "cable_change":
+        lo, hi = th.cable_validity
+        return ("none",) if lo <= f.value <= hi else ("cable_out_of_range",), ("none",)
+    if kind == "kill_companion":
+        return ("none",), ("offboard",)
+    return ("none",), ("none",)
+
+
 @dataclass(frozen=True, slots=True)
 class FaultCampaign:
-    """The whole file: a base campaign and the cases."""
+    """A campaign file read as fault cases."""
 
     name: str
-    base: Mapping[str, Any]
+    spec: CampaignSpec
     cases: tuple[FaultCase, ...]
 
     def specs(self) -> list[CampaignSpec]:
-        """One validated campaign per case (the base with the case's name and fault)."""
-        return [
-            parse_campaign({**self.base, "name": c.name, "faults": [dict(c.fault)]}, source=f"cases[{c.name}]")
-            for c in self.cases
-        ]
+        """One one-trial campaign per case (the file's campaign with the case's name and fault)."""
+        return [dataclasses.replace(self.spec, name=c.name, faults=(c.fault,), trials=1) for c in self.cases]
 
 
-def _choices(path: str, v: Any, allowed: Sequence[str]) -> tuple[str, ...]:
-    items = [v] if isinstance(v, str) else v
-    if not isinstance(items, list) or not items or not all(isinstance(x, str) for x in items):
-        raise SpecError(f"{path}: expected a reaction or a list of them, got {v!r}")
-    bad = [x for x in items if x not in allowed]
-    if bad:
-        raise SpecError(f"{path}: {bad} not among {', '.join(allowed)}")
-    return tuple(items)
-
-
-def parse_fault_campaign(data: Any, source: str = "<faults>") -> FaultCampaign:
-    """Validate a parsed fault campaign document (every error names the key)."""
-    if not isinstance(data, dict):
-        raise SpecError(f"{source}: expected a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - {"schema_version", "name", "description", "campaign", "cases"})
-    if unknown:
-        raise SpecError(f"{source}: unknown key(s) {', '.join(map(str, unknown))}")
-    if data.get("schema_version") != 1:
-        raise SpecError(f"schema_version: expected 1, got {data.get('schema_version')!r}")
-    base = data.get("campaign")
-    if not isinstance(base, dict) or "faults" in base:
-        raise SpecError("campaign: expected a campaign mapping without faults (each case brings its fault)")
-    cases_raw = data.get("cases")
-    if not isinstance(cases_raw, list) or not cases_raw:
-        raise SpecError("cases: expected a non-empty list")
+def fault_campaign(spec: CampaignSpec) -> FaultCampaign:
+    """The cases of a campaign's ``faults`` (names made unique by an index when they repeat)."""
+    names = [case_name(f) for f in spec.faults]
     cases = []
-    for i, c in enumerate(cases_raw):
-        path = f"cases[{i}]"
-        if not isinstance(c, dict) or set(c) - {"name", "fault", "expect", "expect_vehicle"}:
-            raise SpecError(f"{path}: expected a mapping of name, fault, expect, expect_vehicle")
-        if not isinstance(c.get("name"), str) or not c["name"]:
-            raise SpecError(f"{path}.name: expected a non-empty string")
-        if not isinstance(c.get("fault"), dict):
-            raise SpecError(f"{path}.fault: expected a fault mapping")
-        cases.append(
-            FaultCase(
-                c["name"], dict(c["fault"]), _choices(f"{path}.expect", c.get("expect", "none"), REACTIONS),
-                _choices(f"{path}.expect_vehicle", c.get("expect_vehicle", "none"), VEHICLE_FAILSAFES),
-            )
-        )  # fmt: skip
-    names = [c.name for c in cases]
-    if len(set(names)) != len(names):
-        raise SpecError("cases: names repeat")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise SpecError("name: expected a non-empty string")
-    fc = FaultCampaign(name, base, tuple(cases))
-    fc.specs()  # validate every case's campaign now
-    return fc
+    for i, (f, n) in enumerate(zip(spec.faults, names, strict=True)):
+        name = n if names.count(n) == 1 else f"{n}_{i}"
+        comp, veh = expected(f, spec)
+        cases.append(FaultCase(name, f, comp, veh))
+    return FaultCampaign(spec.name, spec, tuple(cases))
 
 
 def load_fault_campaign(path: str | Path) -> FaultCampaign:
-    """Read and validate a fault campaign YAML file."""
-    p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise SpecError(f"{p}: cannot read: {exc.strerror or exc}") from exc
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{p}: not valid YAML: {exc}") from exc
-    return parse_fault_campaign(data, source=str(p))
+    """Read a campaign file (:func:`flights.spec.load_campaign`) as fault cases."""
+    return fault_campaign(load_campaign(path))
 
 
 # ---------------------------------------------------------------------- evaluation
@@ -152,6 +179,7 @@ class CaseRow:
 
 
 def _fault_text(r: Mapping[str, Any]) -> str:
+    """A readable description of the fault of a reaction record."""
     kind, d, v = r["kind"], r["duration_s"], r["value"]
     what = {
         "mocap_dropout": f"mocap dropout {1000 * d:g} ms", "mocap_freeze": f"mocap frozen {1000 * d:g} ms",
@@ -165,7 +193,7 @@ def _fault_text(r: Mapping[str, Any]) -> str:
 def evaluate(case: FaultCase, trial: TrialResult) -> CaseRow:
     """Expected vs observed for one case's trial."""
     if not trial.faults:
-        return CaseRow(case.name, str(case.fault.get("kind")), "", "no fault record", math.nan, False, False, False,
+        return CaseRow(case.name, case.fault.kind, "", "no fault record", math.nan, False, False, False,
                        trial.outcome)  # fmt: skip
     r = trial.faults[0]
     x = r.get("extra", {})

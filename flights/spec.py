@@ -223,6 +223,8 @@ def load_campaign(path: str | Path) -> CampaignSpec:
         data = yaml.safe_load(p.read_text())
     except OSError as exc:
         raise SpecError(f"{p}: cannot read: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"{p}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
     except yaml.YAMLError as exc:
         raise SpecError(f"{p}: not valid YAML: {exc}") from exc
     return parse_campaign(data, source=str(p))

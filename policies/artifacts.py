@@ -185,7 +185,7 @@ def load_manifest(artifact_dir: Path) -> PolicyManifest:
     path = Path(artifact_dir) / MANIFEST_FILE
     try:
         data = yaml.safe_load(path.read_text())
-    except OSError as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise ManifestError(f"{path}: cannot read ({exc})") from exc
     except yaml.YAMLError as exc:
         raise ManifestError(f"{path}: not valid YAML ({exc})") from exc

@@ -205,7 +205,7 @@ class VehicleConfig:
         p = Path(path)
         try:
             text = p.read_text(encoding="utf-8")
-        except OSError as exc:
+        except (OSError, UnicodeDecodeError) as exc:
             raise VehicleConfigError(f"{p}: cannot read vehicle file: {exc}") from exc
         try:
             data = yaml.safe_load(text)
