@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,8 +45,82 @@ def _positive(name: str, value: float) -> float:
     return v
 
 
+class _DualScale:
+    """Maps shared by every transformation: ``tau = zeta t`` and ``u = control_scale u_nd``.
+
+    Subclasses provide ``zeta`` and ``control_scale`` (frozen dataclass fields or properties).
+    """
+
+    __slots__ = ()
+    if TYPE_CHECKING:
+
+        @property
+        def zeta(self) -> float: ...
+
+        @property
+        def control_scale(self) -> float: ...
+
+    def control_from_nd(self, u_nd: Array | float) -> Array:
+        """Physical input from the normalized one (``u_scaled``: ``u = c_0 u_nd``)."""
+        return np.asarray(u_nd, dtype=np.float64) * self.control_scale
+
+    def control_to_nd(self, u: Array | float) -> Array:
+        """Normalized input from the physical one."""
+        return np.asarray(u, dtype=np.float64) / self.control_scale
+
+    def time_to_nd(self, t_s: Array | float) -> Array:
+        """``tau = zeta t``."""
+        return np.asarray(t_s, dtype=np.float64) * self.zeta
+
+    def time_from_nd(self, tau: Array | float) -> Array:
+        """``t = tau / zeta``."""
+        return np.asarray(tau, dtype=np.float64) / self.zeta
+
+    def sample_period_s(self, dt_tau: float) -> float:
+        """Physical sample period of a policy trained with period ``dt_tau`` in scaled time."""
+        return _positive("dt_tau", dt_tau) / self.zeta
+
+    def control_limit(self, limit_nd: float) -> float:
+        """Physical input limit that corresponds to the normalized limit ``limit_nd``."""
+        return _positive("limit_nd", limit_nd) * self.control_scale
+
+
+class _SlungLoadScales(_DualScale):
+    """Cable length, masses and action form shared by Theorem 2 and its 3-D extension."""
+
+    __slots__ = ()
+    l_m: float
+    m_kg: float
+    M_kg: float
+    action: ActionForm
+    g_m_s2: float
+
+    def __post_init__(self) -> None:
+        _positive("l_m", self.l_m)
+        _positive("m_kg", self.m_kg)
+        _positive("M_kg", self.M_kg)
+        _positive("g_m_s2", self.g_m_s2)
+
+    @property
+    def zeta(self) -> float:
+        """Time scale ``zeta = sqrt(g/l)``."""
+        return math.sqrt(self.g_m_s2 / self.l_m)
+
+    @property
+    def mass_ratio(self) -> float:
+        """``mu = m / (M + m)``."""
+        return self.m_kg / (self.M_kg + self.m_kg)
+
+    @property
+    def control_scale(self) -> float:
+        """``m g`` (N) for the force form, ``g`` (m/s^2) for the acceleration form."""
+        if self.action is ActionForm.FORCE:
+            return self.m_kg * self.g_m_s2
+        return self.g_m_s2
+
+
 @dataclass(frozen=True, slots=True)
-class PendulumHomogeneity:
+class PendulumHomogeneity(_DualScale):
     """Theorem 1 for the pendulum ``eqab`` (nominal m = 1 kg, l = g).
 
     ``z1 = theta``, ``z2 = sqrt(l/g) theta'``, ``tau = sqrt(g/l) t`` and the
@@ -83,33 +158,10 @@ class PendulumHomogeneity:
         x[..., 1] *= self.zeta
         return x
 
-    def control_from_nd(self, u_nd: Array | float) -> Array:
-        """Physical torque ``u = (m l / g) u_nd`` (equation ``homo_u``)."""
-        return np.asarray(u_nd, dtype=np.float64) * self.control_scale
-
-    def control_to_nd(self, u: Array | float) -> Array:
-        """Normalized torque ``u_nd = u g / (m l)``."""
-        return np.asarray(u, dtype=np.float64) / self.control_scale
-
-    def time_to_nd(self, t_s: Array | float) -> Array:
-        """``tau = sqrt(g/l) t``."""
-        return np.asarray(t_s, dtype=np.float64) * self.zeta
-
-    def time_from_nd(self, tau: Array | float) -> Array:
-        """``t = tau / zeta``."""
-        return np.asarray(tau, dtype=np.float64) / self.zeta
-
-    def sample_period_s(self, dt_tau: float) -> float:
-        """Physical sample period of a policy trained with period ``dt_tau`` in scaled time."""
-        return _positive("dt_tau", dt_tau) / self.zeta
-
-    def control_limit(self, limit_nd: float) -> float:
-        """Physical torque limit that corresponds to the normalized limit ``limit_nd``."""
-        return _positive("limit_nd", limit_nd) * self.control_scale
 
 
 @dataclass(frozen=True, slots=True)
-class DriverLoadHomogeneity:
+class DriverLoadHomogeneity(_SlungLoadScales):
     """Theorem 2 for the driver-load ``eq:qq1`` / ``eq:qq2``.
 
     ``z = [theta, sqrt(l/g) theta', x/l, x'/sqrt(l g)]``, ``tau = sqrt(g/l) t``;
@@ -124,28 +176,6 @@ class DriverLoadHomogeneity:
     action: ActionForm = ActionForm.FORCE
     g_m_s2: float = G_M_S2
 
-    def __post_init__(self) -> None:
-        _positive("l_m", self.l_m)
-        _positive("m_kg", self.m_kg)
-        _positive("M_kg", self.M_kg)
-        _positive("g_m_s2", self.g_m_s2)
-
-    @property
-    def zeta(self) -> float:
-        """Time scale ``zeta = sqrt(g/l)``."""
-        return math.sqrt(self.g_m_s2 / self.l_m)
-
-    @property
-    def mass_ratio(self) -> float:
-        """``mu = m / (M + m)``."""
-        return self.m_kg / (self.M_kg + self.m_kg)
-
-    @property
-    def control_scale(self) -> float:
-        """``m g`` (N) for the force form, ``g`` (m/s^2) for the acceleration form."""
-        if self.action is ActionForm.FORCE:
-            return self.m_kg * self.g_m_s2
-        return self.g_m_s2
 
     def _scales(self) -> Array:
         return np.array(
@@ -160,33 +190,10 @@ class DriverLoadHomogeneity:
         """Inverse of :meth:`state_to_nd`."""
         return np.asarray(z, dtype=np.float64) / self._scales()
 
-    def control_from_nd(self, u_nd: Array | float) -> Array:
-        """Physical input: ``F = m g u_nd`` or ``a = g u_nd``."""
-        return np.asarray(u_nd, dtype=np.float64) * self.control_scale
-
-    def control_to_nd(self, u: Array | float) -> Array:
-        """Normalized input from the physical one."""
-        return np.asarray(u, dtype=np.float64) / self.control_scale
-
-    def time_to_nd(self, t_s: Array | float) -> Array:
-        """``tau = sqrt(g/l) t``."""
-        return np.asarray(t_s, dtype=np.float64) * self.zeta
-
-    def time_from_nd(self, tau: Array | float) -> Array:
-        """``t = tau / zeta``."""
-        return np.asarray(tau, dtype=np.float64) / self.zeta
-
-    def sample_period_s(self, dt_tau: float) -> float:
-        """Physical sample period for a policy trained with ``dt_tau`` in scaled time."""
-        return _positive("dt_tau", dt_tau) / self.zeta
-
-    def control_limit(self, limit_nd: float) -> float:
-        """Physical input limit that corresponds to the normalized limit."""
-        return _positive("limit_nd", limit_nd) * self.control_scale
 
 
 @dataclass(frozen=True, slots=True)
-class SlungLoadHomogeneity:
+class SlungLoadHomogeneity(_SlungLoadScales):
     """The 3-D extension of Theorem 2 for the quadrotor with a slung load.
 
     State ``[p, v, n, n']`` (see :mod:`policies.models`): ``p/l``,
@@ -204,28 +211,6 @@ class SlungLoadHomogeneity:
     action: ActionForm = ActionForm.FORCE
     g_m_s2: float = G_M_S2
 
-    def __post_init__(self) -> None:
-        _positive("l_m", self.l_m)
-        _positive("m_kg", self.m_kg)
-        _positive("M_kg", self.M_kg)
-        _positive("g_m_s2", self.g_m_s2)
-
-    @property
-    def zeta(self) -> float:
-        """Time scale ``zeta = sqrt(g/l)``."""
-        return math.sqrt(self.g_m_s2 / self.l_m)
-
-    @property
-    def mass_ratio(self) -> float:
-        """``mu = m / (M + m)``."""
-        return self.m_kg / (self.M_kg + self.m_kg)
-
-    @property
-    def control_scale(self) -> float:
-        """``m g`` (N) for the force form, ``g`` (m/s^2) for the acceleration form."""
-        if self.action is ActionForm.FORCE:
-            return self.m_kg * self.g_m_s2
-        return self.g_m_s2
 
     def _scales(self, n_state: int) -> Array:
         s = np.empty(n_state)
@@ -249,29 +234,6 @@ class SlungLoadHomogeneity:
         z = np.asarray(z, dtype=np.float64)
         return z / self._scales(z.shape[-1])
 
-    def control_from_nd(self, u_nd: Array | float) -> Array:
-        """Physical thrust vector (N) or acceleration (m/s^2)."""
-        return np.asarray(u_nd, dtype=np.float64) * self.control_scale
-
-    def control_to_nd(self, u: Array | float) -> Array:
-        """Normalized input from the physical one."""
-        return np.asarray(u, dtype=np.float64) / self.control_scale
-
-    def time_to_nd(self, t_s: Array | float) -> Array:
-        """``tau = sqrt(g/l) t``."""
-        return np.asarray(t_s, dtype=np.float64) * self.zeta
-
-    def time_from_nd(self, tau: Array | float) -> Array:
-        """``t = tau / zeta``."""
-        return np.asarray(tau, dtype=np.float64) / self.zeta
-
-    def sample_period_s(self, dt_tau: float) -> float:
-        """Physical sample period for a policy trained with ``dt_tau`` in scaled time."""
-        return _positive("dt_tau", dt_tau) / self.zeta
-
-    def control_limit(self, limit_nd: float) -> float:
-        """Physical input limit that corresponds to the normalized limit."""
-        return _positive("limit_nd", limit_nd) * self.control_scale
 
     def lag_s(self, lag_tau: float) -> float:
         """Physical attitude-lag time constant that keeps a nominal lag ``lag_tau`` homogeneous."""
