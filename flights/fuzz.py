@@ -70,6 +70,8 @@ class Target:
     feed: Callable[[bytes], str]
     seeds: list[bytes]
     yaml_seeds: bool = False
+    subject: Any = None
+    """The object under test (for a property test's own checks)."""
 
 
 # ---------------------------------------------------------------------- MAVLink
@@ -180,7 +182,7 @@ def companion_natnet() -> Target:
             return ACCEPTED
         return UNCOUNTED
 
-    return Target("companion_natnet", feed, _natnet_seeds())
+    return Target("companion_natnet", feed, _natnet_seeds(), subject=client)
 
 
 # ---------------------------------------------------------------------- YAML files
