@@ -7,22 +7,26 @@ the same dynamics, observation ``[cos, sin, rate]`` and reward) with the same
 hyperparameters: the paper's 400-300 networks, Adam 1e-4 (actor) / 1e-3
 (critic), gamma 0.99, Gaussian exploration noise of variance 0.6, batch 256,
 tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. They differ where
-the trainers differ: ours steps 32 copies as one numpy batch and makes 0.125
-updates per transition; SB3 steps one environment and makes one update per
+the trainers differ: ours is exactly ``policies train pendulum`` (16 copies
+as one numpy batch from perturbed hanging starts, 1x-4x the paper's noise,
+0.125 updates per transition); SB3 steps one environment and makes one update per
 transition (its default, train_freq=1, gradient_steps=1), and its critic
 concatenates observation and action (SB3's architecture) instead of the
 paper's two branches. Both are checked by the same success evaluation (swing
 up and hold from hanging down at 30 and 50 N m, plus two perturbed starts)
 every 12 800 transitions (ours) / 4 000 transitions (SB3); the clock stops at
-the first success. A trainer that does not succeed within ``--max-minutes``
+the first success. The two run at the same time in two processes (one torch
+thread each), so that they share the machine's load alike. A trainer that does not succeed within ``--max-minutes``
 is reported with ``success: false``. This can take long: it is a command, not a test.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import multiprocessing as mp
 import platform
 import time
 from typing import Any
@@ -31,7 +35,7 @@ import numpy as np
 import torch
 
 from policies import ddpg
-from policies.envs import PendulumBatchEnv, PendulumEnvConfig, PendulumSwingUp
+from policies.envs import PendulumEnvConfig, PendulumSwingUp
 from policies.evaluation import PolicySpec, pendulum_success_eval
 from policies.models import G_M_S2
 
@@ -47,8 +51,14 @@ def _evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
 
 
 def run_ours(seed: int, max_s: float) -> dict[str, Any]:
-    """This trainer until its first successful evaluation (or the time budget)."""
-    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=32, trig_observation=True))
+    """This trainer, set up exactly as ``policies train pendulum``, until its first success."""
+    from policies.commands import _train_setups, train
+
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+    args = parser.parse_args(["pendulum", "--seed", str(seed), "--out", "unused",
+                              "--no-progress", "--steps", "2000000"])
+    setup = _train_setups.make_setup("pendulum", args)
     t0 = time.perf_counter()
 
     def evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
@@ -57,10 +67,9 @@ def run_ours(seed: int, max_s: float) -> dict[str, Any]:
             raise TimeoutError
         return res
 
-    cfg = ddpg.DDPGConfig(seed=seed, total_env_steps=2_000_000, actor_out_init=None,
-                          eval_every_env_steps=12_800, stop_after_successes=1, progress=False)
+    cfg = dataclasses.replace(setup.ddpg, stop_after_successes=1)
     try:
-        res = ddpg.train(env, cfg, evaluate=evaluate)
+        res = ddpg.train(setup.env, cfg, evaluate=evaluate)
     except TimeoutError:
         return {"success": False, "wall_s": round(time.perf_counter() - t0, 1)}
     return {"success": res.first_success_env_step is not None,
@@ -123,10 +132,14 @@ def main() -> None:
     out: dict[str, Any] = {"bench": "train_pendulum", "seed": args.seed,
                            "max_minutes": args.max_minutes, "torch": torch.__version__,
                            "python": platform.python_version()}
-    if args.only in (None, "ours"):
-        out["ours"] = run_ours(args.seed, max_s)
-    if args.only in (None, "sb3"):
-        out["sb3_ddpg"] = run_sb3(args.seed, max_s)
+    jobs = {"ours": run_ours, "sb3_ddpg": run_sb3}
+    if args.only is not None:
+        jobs = {k: v for k, v in jobs.items() if k.startswith(args.only)}
+    # the two trainers run at the same time, one process (one torch thread) each
+    with mp.get_context("spawn").Pool(len(jobs)) as pool:
+        pending = {k: pool.apply_async(fn, (args.seed, max_s)) for k, fn in jobs.items()}
+        for k, res in pending.items():
+            out[k] = res.get()
     o, s = out.get("ours", {}), out.get("sb3_ddpg", {})
     if o.get("success") and s.get("wall_s"):
         # a lower bound when SB3 did not succeed within the budget
