@@ -84,7 +84,8 @@ class Pacer:
         self._anchor_wall_s: float | None = None
         self._anchor_sim_s = 0.0
         self._anchor_rtf: float | None = None
-        self._answer = asyncio.Event()
+        self._answered = False
+        self._waiter: asyncio.Future[bool] | None = None
         self.frames = 0
         self.answered = 0
         self.timeouts = 0
@@ -102,13 +103,34 @@ class Pacer:
 
     def frame_sent(self) -> None:
         """Frame ``k`` went out: from now on only a newer setpoint answers it."""
-        self._answer.clear()
+        self._answered = False
 
     def setpoint_arrived(self) -> None:
-        """A setpoint arrived (the lockstep answer; ends free-running)."""
-        self._answer.set()
+        """A setpoint arrived (the lockstep answer; ends free-running).
+
+        Called from the datagram callback: it resolves the waiting future, so
+        the simulation loop resumes on the event loop's next pass (no polling).
+        """
+        self._answered = True
+        waiter = self._waiter
+        if waiter is not None and not waiter.done():
+            waiter.set_result(True)
         if self.is_free_running:
             self.is_free_running = False
+
+    async def _wait_answer(self, timeout_s: float) -> bool:
+        """Wait (wall time, at most ``timeout_s``) for :meth:`setpoint_arrived`; False on timeout."""
+        if self._answered:
+            return True
+        loop = asyncio.get_running_loop()
+        waiter: asyncio.Future[bool] = loop.create_future()
+        timer = loop.call_later(timeout_s, _expire, waiter)
+        self._waiter = waiter
+        try:
+            return await waiter
+        finally:
+            timer.cancel()
+            self._waiter = None
 
     def _reanchor(self, sim_s: float, rtf: float) -> None:
         self._anchor_wall_s = self._wall()
@@ -139,17 +161,20 @@ class Pacer:
         bound_s = self.cfg.lockstep_first_timeout_s
         if self.cfg.mode != ClockMode.LOCKSTEP or bound_s is None:
             return
-        try:
-            async with asyncio.timeout(bound_s):
-                if is_peer_ready is None:
-                    await self._answer.wait()
-                else:
+        if is_peer_ready is None:
+            ready = await self._wait_answer(bound_s)
+        else:
+            ready = True
+            try:
+                async with asyncio.timeout(bound_s):
                     while not is_peer_ready():
                         await asyncio.sleep(0.002)
-        except TimeoutError:
+            except TimeoutError:
+                ready = False
+        if not ready:
             self.timeouts += 1
             self.is_free_running = True
-        self._answer.clear()
+        self._answered = False
 
     async def after_frame(self, sim_s: float, expects_answer: bool = True) -> None:
         """Wait as the mode says before the frame after ``sim_s`` is computed.
@@ -170,21 +195,24 @@ class Pacer:
             await asyncio.sleep(0)
             return
         if not self.is_free_running:
-            if self._answer.is_set():
+            if self._answered:
                 self.answered += 1
                 await asyncio.sleep(0)
                 return
-            try:
-                async with asyncio.timeout(self.cfg.lockstep_timeout_s):
-                    await self._answer.wait()
+            if await self._wait_answer(self.cfg.lockstep_timeout_s):
                 self.answered += 1
                 return
-            except TimeoutError:
-                self.timeouts += 1
-                self.is_free_running = True
-                self._anchor_wall_s = None
+            self.timeouts += 1
+            self.is_free_running = True
+            self._anchor_wall_s = None
         self.free_run_frames += 1
         if self.cfg.free_run_max_rtf is not None:
             await self._pace(sim_s, self.cfg.free_run_max_rtf)
         else:
             await asyncio.sleep(0)
+
+
+def _expire(waiter: asyncio.Future[bool]) -> None:
+    """The lockstep bound elapsed: the wait ends unanswered."""
+    if not waiter.done():
+        waiter.set_result(False)

@@ -220,6 +220,7 @@ class SlungLoadPhysics:
         self._dt_cached = -1.0
         self._step_constants: tuple[int, float, float, float] = (1, 0.0, 1.0, 1.0)
         self._tension_min = _TENSION_TOL * self._m * self._g
+        self._k = self._force_constants()
         self._gust: list[float] = [0.0, 0.0, 0.0]
         self.reset(initial if initial is not None else initial_state(cfg))
 
@@ -275,6 +276,12 @@ class SlungLoadPhysics:
             raise ValueError(f"load mass must be finite and in [1e-4, 100] kg, got {m_kg!r}")
         self._m = m_kg
         self._tension_min = _TENSION_TOL * m_kg * self._g
+        self._k = self._force_constants()
+
+    def _force_constants(self) -> tuple[float, float, float, float, float, float, float, float]:
+        """``(M, m, M g, m g, drone linear drag, drone quadratic drag, load drag, M m / (M + m))`` for :meth:`_acc`."""
+        M, m, g = self._M, self._m, self._g
+        return (M, m, M * g, m * g, self._kl_d, self._kq_d, self._kq_l, M * m / (M + m))
 
     def set_drone_held(self, held: bool) -> None:
         """Clamp the drone in place (a test gantry): only the load moves."""
@@ -408,12 +415,19 @@ class SlungLoadPhysics:
             f, wind, taut, fixed, ldot,
         )  # fmt: skip
         h6 = h / 6.0
-        v1 = (vdx, vdy, vdz, vlx, vly, vlz)
-        for i in range(3):
-            pd[i] += h6 * (v1[i] + 2.0 * (v2[i] + v3[i]) + v4[i])
-            vd[i] += h6 * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i])
-            pl[i] += h6 * (v1[3 + i] + 2.0 * (v2[3 + i] + v3[3 + i]) + v4[3 + i])
-            vl[i] += h6 * (a1[3 + i] + 2.0 * (a2[3 + i] + a3[3 + i]) + a4[3 + i])
+        # the RK4 sums, unrolled (drone position, drone velocity, load position, load velocity)
+        pd[0] += h6 * (vdx + 2.0 * (v2[0] + v3[0]) + v4[0])
+        pd[1] += h6 * (vdy + 2.0 * (v2[1] + v3[1]) + v4[1])
+        pd[2] += h6 * (vdz + 2.0 * (v2[2] + v3[2]) + v4[2])
+        vd[0] += h6 * (a1[0] + 2.0 * (a2[0] + a3[0]) + a4[0])
+        vd[1] += h6 * (a1[1] + 2.0 * (a2[1] + a3[1]) + a4[1])
+        vd[2] += h6 * (a1[2] + 2.0 * (a2[2] + a3[2]) + a4[2])
+        pl[0] += h6 * (vlx + 2.0 * (v2[3] + v3[3]) + v4[3])
+        pl[1] += h6 * (vly + 2.0 * (v2[4] + v3[4]) + v4[4])
+        pl[2] += h6 * (vlz + 2.0 * (v2[5] + v3[5]) + v4[5])
+        vl[0] += h6 * (a1[3] + 2.0 * (a2[3] + a3[3]) + a4[3])
+        vl[1] += h6 * (a1[4] + 2.0 * (a2[4] + a3[4]) + a4[4])
+        vl[2] += h6 * (a1[5] + 2.0 * (a2[5] + a3[5]) + a4[5])
         self._tension_n = tension_start
         if ldot < 0.0:
             self._l = max(self._l_target, self._l + ldot * h)
@@ -465,16 +479,16 @@ class SlungLoadPhysics:
         Only the velocities, the cable vector ``d = p_l - p_d`` and the load's
         height enter the forces, so a stage is described by those alone.
         """  # fmt: skip
-        M, m = self._M, self._m
+        M, m, Mg, mg, kl_d, kq_d, kq_l, mu_r = self._k
+        wx, wy, wz = wind
         # drone forces: thrust, gravity, drag on the air-relative velocity
-        rx, ry, rz = vdx - wind[0], vdy - wind[1], vdz - wind[2]
-        cd = self._kl_d + self._kq_d * math.sqrt(rx * rx + ry * ry + rz * rz)
-        fdx, fdy, fdz = f[0] - cd * rx, f[1] - cd * ry, f[2] + M * self._g - cd * rz
+        rx, ry, rz = vdx - wx, vdy - wy, vdz - wz
+        cd = kl_d + kq_d * math.sqrt(rx * rx + ry * ry + rz * rz)
+        fdx, fdy, fdz = f[0] - cd * rx, f[1] - cd * ry, f[2] + Mg - cd * rz
         # load forces: gravity, drag
-        rx, ry, rz = vlx - wind[0], vly - wind[1], vlz - wind[2]
-        cd = self._kq_l * math.sqrt(rx * rx + ry * ry + rz * rz)
-        flx, fly, flz = -cd * rx, -cd * ry, m * self._g - cd * rz
-        tension = nx = ny = nz = 0.0
+        rx, ry, rz = vlx - wx, vly - wy, vlz - wz
+        cd = kq_l * math.sqrt(rx * rx + ry * ry + rz * rz)
+        flx, fly, flz = -cd * rx, -cd * ry, mg - cd * rz
         if taut:
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
             nx, ny, nz = dx / r, dy / r, dz / r
@@ -483,25 +497,32 @@ class SlungLoadPhysics:
             if fixed:
                 tension = nx * flx + ny * fly + nz * flz + m * v2
             else:
-                tension = (M * m / (M + m)) * (
+                tension = mu_r * (
                     nx * (flx / m - fdx / M) + ny * (fly / m - fdy / M) + nz * (flz / m - fdz / M) + v2
                 )
             if tension < 0.0:
                 tension = 0.0
-        alz = (flz - tension * nz) / m
+            alz = (flz - tension * nz) / m
+            if plz >= -_GROUND_TOL_M and alz > 0.0:  # the ground holds the load up
+                alz = 0.0
+            if fixed:
+                return (0.0, 0.0, 0.0, (flx - tension * nx) / m, (fly - tension * ny) / m, alz, tension)
+            return (
+                (fdx + tension * nx) / M,
+                (fdy + tension * ny) / M,
+                (fdz + tension * nz) / M,
+                (flx - tension * nx) / m,
+                (fly - tension * ny) / m,
+                alz,
+                tension,
+            )
+        # slack: no tension (the same expressions with T = 0)
+        alz = (flz - 0.0) / m
         if plz >= -_GROUND_TOL_M and alz > 0.0:  # the ground holds the load up
             alz = 0.0
         if fixed:
-            return (0.0, 0.0, 0.0, (flx - tension * nx) / m, (fly - tension * ny) / m, alz, tension)
-        return (
-            (fdx + tension * nx) / M,
-            (fdy + tension * ny) / M,
-            (fdz + tension * nz) / M,
-            (flx - tension * nx) / m,
-            (fly - tension * ny) / m,
-            alz,
-            tension,
-        )
+            return (0.0, 0.0, 0.0, (flx - 0.0) / m, (fly - 0.0) / m, alz, 0.0)
+        return ((fdx + 0.0) / M, (fdy + 0.0) / M, (fdz + 0.0) / M, (flx - 0.0) / m, (fly - 0.0) / m, alz, 0.0)
 
     def _project_cable(self, taut: bool, fixed: bool, ldot: float) -> bool:
         """Enforce ``|p_l - p_d| <= l``: back onto the constraint (taut) or snap taut (slack).
