@@ -133,16 +133,20 @@ class AdaptivePendulumConfig:
     """Prior standard deviation of c1, c2 relative to their initial values (P0 and its bound)."""
     cov_bound_scale: float = 1.0
     """The RLS covariance bound (no wind-up) as a multiple of the prior covariance."""
-    sensor_rate_hz: float = 3000.0
-    """Encoder sample rate, also the RLS update rate."""
+    sensor_rate_hz: float = 5000.0
+    """Encoder sample rate, also the RLS update rate. The forgetting factor acts per
+    sample: 0.998 at 5 kHz is a memory of about 0.1 s, what a step needs to be tracked
+    within 1 s while a saturated swing-up policy barely varies its torque."""
     regressor_filter_s: float = 0.02
     """Time constant of the low-pass applied alike to y and phi (0: none)."""
-    excitation_dead_zone: float = 0.02
+    excitation_dead_zone: float = 0.05
     """No RLS update while |filtered sin theta| is below this: near the upright (and the
     hanging) equilibrium the gravity regressor vanishes, the data hold only noise and the
     closed-loop correlation of the balance feedback, and the estimate is held instead."""
     encoder: EncoderModel = field(default_factory=EncoderModel)
-    duration_s: float = 20.0
+    duration_s: float = 25.0
+    """Simulated time; about 22 normalized seconds at 8 m, so that the swing-up verdict
+    (the last quarter) matches the 20-tau episode of the policy's own evaluation."""
     dt_tau: float = 0.05
     """Nominal policy sample period in scaled time (the pendulum environment's 0.05)."""
     action_limit_nd: float = 30.0

@@ -167,7 +167,9 @@ def _clamp_cov(cov: Array, chol: Array, whiten: Array) -> Array:
     white = whiten @ cov @ whiten.T
     white = 0.5 * (white + white.T)
     n = white.shape[0]
-    try:  # fast path: I - white positive definite means every eigenvalue is below 1
+    if float(np.trace(white)) <= 1.0 + _BOUND_TOL:
+        return cov  # P stays PSD under the update, and then max eigenvalue <= trace
+    try:  # I - white positive definite means every eigenvalue is below 1
         np.linalg.cholesky((1.0 + _BOUND_TOL) * np.eye(n) - white)
         return cov
     except np.linalg.LinAlgError:
@@ -201,7 +203,7 @@ def rls_update(state: RlsState, phi: ArrayLike, y: float, forgetting: float) -> 
     gain = p_phi / denom
     error = yv - float(ph @ state.theta)
     theta = state.theta + gain * error
-    cov = (p - np.outer(p_phi, p_phi) / denom) / lam
+    cov = (p - p_phi[:, None] * (p_phi[None, :] / denom)) / lam
     cov = 0.5 * (cov + cov.T)
     cov = _clamp_cov(cov, state.cov_max_chol, state.cov_max_whiten)
     if not (np.isfinite(theta).all() and np.isfinite(cov).all()):

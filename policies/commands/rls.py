@@ -35,12 +35,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pend = parser.add_argument_group("pendulum")
     pend.add_argument("--policy", default="pendulum",
                       help="artifact name under policies/zoo or a directory (homogeneous)")
-    pend.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
-    pend.add_argument("--sensor-rate", type=float, default=3000.0, help="encoder rate, Hz")
-    pend.add_argument("--rate-noise", type=float, default=1e-4,
-                      help="encoder rate noise std, rad/s")
-    pend.add_argument("--probe", type=float, default=3.0,
-                      help="probe amplitude, normalized torque (0: off)")
+    pend.add_argument("--duration", type=float, default=None,
+                      help="simulated seconds (default: the experiment's 25)")
+    pend.add_argument("--sensor-rate", type=float, default=None,
+                      help="encoder and RLS rate, Hz (default 5000)")
+    pend.add_argument("--rate-noise", type=float, default=None,
+                      help="encoder rate noise std, rad/s (default 1e-4)")
+    pend.add_argument("--probe", type=float, default=None,
+                      help="probe amplitude, normalized torque (default 3; 0: off)")
     cab = parser.add_argument_group("cable")
     cab.add_argument("--length", type=float, default=0.5, help="true cable length, m")
     cab.add_argument("--noise", type=float, default=0.5e-3, help="mocap noise std, m")
@@ -101,14 +103,14 @@ def _run_pendulum(args: argparse.Namespace, console: Console) -> int:
         )
         return 2
     try:
-        cfg = AdaptivePendulumConfig(
-            duration_s=args.duration,
-            sensor_rate_hz=args.sensor_rate,
-            encoder=EncoderModel(rate_noise_std_rad_s=args.rate_noise),
-            probe_nd=args.probe,
-            dt_tau=dt_tau,
-            action_limit_nd=limit_nd,
-        )
+        options: dict[str, Any] = {"dt_tau": dt_tau, "action_limit_nd": limit_nd}
+        for key, value in (("duration_s", args.duration), ("sensor_rate_hz", args.sensor_rate),
+                           ("probe_nd", args.probe)):
+            if value is not None:
+                options[key] = value
+        if args.rate_noise is not None:
+            options["encoder"] = EncoderModel(rate_noise_std_rad_s=args.rate_noise)
+        cfg = AdaptivePendulumConfig(**options)
     except ValueError as exc:
         console.print(f"[red]bad option:[/red] {exc}")
         return 2
