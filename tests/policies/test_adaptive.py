@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,3 +232,23 @@ def test_command_rejects_a_physical_baseline(tmp_path, capsys):
     art = _artifact(tmp_path, False, ("theta", "theta_rate_rad_s"))
     assert main(["rls", "pendulum", "--policy", str(art)]) == 2
     assert "homogeneous" in capsys.readouterr().out
+
+
+_ZOO_PENDULUM = Path(__file__).resolve().parents[2] / "policies" / "zoo" / "pendulum"
+
+
+@pytest.mark.skipif(not (_ZOO_PENDULUM / "manifest.yaml").is_file(),
+                    reason="the trained pendulum artifact is not in policies/zoo")
+def test_paper_experiment_with_the_trained_policy():
+    """The targets of ``policies rls pendulum`` on the shipped DDPG policy."""
+    from policies.commands.rls import _load_nominal_policy
+
+    pi_n, dt_tau, limit_nd = _load_nominal_policy("pendulum")
+    cfg = AdaptivePendulumConfig(dt_tau=dt_tau, action_limit_nd=limit_nd)
+    run = run_adaptive_pendulum(pi_n, cfg, np.random.default_rng(0))
+    summary = summarize(run, cfg)
+    assert summary.is_swing_up_success
+    for step in summary.steps:
+        assert step.settle_both_s is not None and step.settle_both_s <= 1.0, step
+    for tc, (el, em) in summary.errors_pct.items():
+        assert abs(el) < 2.0 and abs(em) < 2.0, (tc, el, em)
