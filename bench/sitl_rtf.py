@@ -91,6 +91,28 @@ def physics_only(cfg: VehicleConfig, seconds: float) -> tuple[float, float]:
     return n * dt / (time.perf_counter() - t0), n * dt / (time.process_time() - c0)
 
 
+async def frames_reached(v: MockVehicle, n: int, timeout_s: float) -> bool:
+    """Wait until frame ``n`` is simulated: a frame listener resolves a future.
+
+    Unlike :meth:`MockVehicle.wait_until` (a 2 ms poll) it adds no wake-ups of its
+    own to the loop being measured; it checks the loop's health twice a second.
+    """
+    loop = asyncio.get_running_loop()
+    reached: asyncio.Future[bool] = loop.create_future()
+
+    def on_frame(k: int, _state: object) -> None:
+        if k >= n and not reached.done():
+            reached.set_result(True)
+
+    v.add_frame_listener(on_frame)
+    deadline = loop.time() + timeout_s
+    while not reached.done() and loop.time() < deadline:
+        if v.error is not None:
+            raise RuntimeError("the simulation loop failed") from v.error
+        await asyncio.wait([reached], timeout=0.5)
+    return reached.done()
+
+
 async def vehicle_free_run(seconds: float, mocap: bool = True) -> tuple[float, float]:
     """Wall and CPU RTF of the whole vehicle, lockstep with nobody answering (free-running).
 
@@ -103,9 +125,9 @@ async def vehicle_free_run(seconds: float, mocap: bool = True) -> tuple[float, f
         clock=ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.01, lockstep_first_timeout_s=None),
     )
     async with MockVehicle.start(options) as v:
-        assert await v.wait_until(lambda v: v.frame >= 10, 5.0)
+        assert await frames_reached(v, 10, 5.0)
         f0, t0, c0 = v.frame, time.perf_counter(), time.process_time()
-        assert await v.wait_until(lambda v: v.frame - f0 >= seconds / v.dt_s, 600.0)
+        assert await frames_reached(v, f0 + round(seconds / v.dt_s), 600.0)
         sim_s = (v.frame - f0) * v.dt_s
         return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
 
@@ -134,7 +156,7 @@ async def lockstep_with_client(seconds: float) -> dict[str, float]:
             text=True,
         )
         try:
-            ok = await v.wait_until(lambda v: v.frame >= frames, 600.0)
+            ok = await frames_reached(v, frames, 600.0)
         finally:
             out, _ = proc.communicate(timeout=30)
         assert ok and 50 in marks and frames in marks

@@ -41,10 +41,14 @@ _NAN = float("nan")
 def _vec_or_none(v: Array | tuple[float, ...] | list[float] | None, what: str) -> Array | None:
     if v is None:
         return None
-    vals = np.asarray(v, dtype=np.float64).reshape(-1).tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+    if isinstance(v, np.ndarray):
+        # a float64 (3,) array (what the decoders build) converts as is
+        vals = v.tolist() if v.dtype == np.float64 and v.shape == (3,) else np.asarray(v, dtype=np.float64).reshape(-1).tolist()
+    else:
+        vals = [float(x) for x in v]
     if len(vals) != 3:
         raise ValueError(f"{what} needs 3 components, got {len(vals)}")
-    if any(math.isinf(x) for x in vals):
+    if math.isinf(vals[0]) or math.isinf(vals[1]) or math.isinf(vals[2]):
         raise ValueError(f"{what} must not be infinite (NaN means: not controlled), got {vals}")
     arr = np.array(vals)
     arr.flags.writeable = False
