@@ -11,7 +11,7 @@ After every trial the process's resident memory and open file descriptors are
 sampled. The verdict (one JSON object, and a table):
 
 * simulated time flown (the campaign is sized for at least two hours);
-* memory and descriptors flat: the median of the last tenth of the samples within
+* memory and descriptors flat (and, for the record, the number of Python objects): the median of the last tenth of the samples within
   5 % (memory) and equal within 5 % (descriptors) of the median of the first tenth
   after a warm-up trial;
 * no lost frames: every trial's ``frames.hlf`` holds a row for every frame the
@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import dataclasses
+import gc
 import json
 import math
 import os
@@ -59,7 +60,14 @@ def draw_faults(pool: tuple[FaultSpec, ...], rng: np.random.Generator) -> tuple[
 
 
 def rss_bytes() -> int:
-    """Resident set size of this process (Linux ``/proc/self/statm``)."""
+    """Resident set size of this process (Linux ``/proc/self/statm``) after a full collection and
+    ``malloc_trim`` (freed heap handed back, so the figure is live memory, not the allocator's peak)."""
+    import contextlib
+    import ctypes
+
+    gc.collect()
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
     with open("/proc/self/statm") as fh:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
@@ -86,6 +94,7 @@ def soak(spec: CampaignSpec, trials: int, log_root: Path, progress: Any = None) 
     rows: list[dict[str, Any]] = []
     mem: list[float] = []
     fds: list[float] = []
+    objects: list[float] = []
     t0 = time.perf_counter()
     for index, cable, load, seed in spec.trial_layout()[:trials]:
         faults = draw_faults(spec.faults, rng)
@@ -111,6 +120,7 @@ def soak(spec: CampaignSpec, trials: int, log_root: Path, progress: Any = None) 
         rows.append(row)
         mem.append(float(rss_bytes()))
         fds.append(float(open_fds()))
+        objects.append(float(len(gc.get_objects())))
         for p in sorted((log_root / f"trial_{index:04d}").glob("*")):
             p.unlink()  # the logs were checked; the disk stays flat too
         if progress is not None:
@@ -123,6 +133,7 @@ def soak(spec: CampaignSpec, trials: int, log_root: Path, progress: Any = None) 
         "wall_s": time.perf_counter() - t0,
         "memory_rss_bytes": _flat(mem),
         "open_fds": _flat(fds),
+        "python_objects": _flat(objects),
         "trials_with_lost_frames": sum(not r["logs_ok"] for r in rows),
         "trials_without_defined_ending": sum(not r["defined"] for r in rows),
         "faults_injected": sum(len(r["faults"]) for r in rows),
