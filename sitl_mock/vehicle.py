@@ -24,7 +24,7 @@ import asyncio
 import contextlib
 import random
 from collections.abc import AsyncIterator, Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -98,6 +98,10 @@ class MockVehicle:
         self._state: PhysicsState = self._physics.state
         self.autopilot = Autopilot(self.params, self.events, home_ned_m=np.array(self._state.drone_pos_ned_m))
         self._schedule = FaultSchedule(cfg.faults)
+        # with no timed fault in the file the schedule is inactive at every instant: skip it per frame
+        self._schedule_idle = all(
+            getattr(cfg.faults, f.name) is None for f in fields(cfg.faults) if f.name.endswith("_at_s")
+        )
         steady = options.link_faults if options.link_faults is not None else self._schedule.link_faults()
         steady.validate()
         self._link_faults = LinkFaultInjector(np.random.default_rng(seeds[1]), steady)
@@ -307,6 +311,8 @@ class MockVehicle:
         )
 
     def _apply_schedule(self, t_s: float) -> None:
+        if self._schedule_idle:
+            return
         active = self._schedule.at(t_s)
         self._link_faults.schedule_down = active.is_link_down
         self._mocap.schedule_frozen = active.is_mocap_frozen
