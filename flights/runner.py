@@ -41,11 +41,23 @@ class Progress:
 
 
 def _worker(slot: int, jobs: Any, results: Any, status_port: int | None) -> None:
-    """A worker process: fly jobs until the STOP marker."""
+    """A worker process: fly jobs until the STOP marker.
+
+    The companion's log lines go to ``companion.log`` in the trial's run folder
+    (when there is one) and, without a dashboard, warnings also to stderr; with
+    a dashboard nothing is printed, which would tear the live display.
+    """
     import dataclasses
+    import logging
 
     from flights.trial import run_trial
 
+    root = logging.getLogger()
+    root.setLevel(logging.INFO)
+    # with a dashboard a NullHandler, so that logging's last-resort handler stays silent too
+    console = logging.NullHandler() if status_port is not None else logging.StreamHandler()
+    console.setLevel(logging.WARNING)
+    root.addHandler(console)
     while True:
         job = jobs.get()
         if job is STOP:
@@ -53,11 +65,21 @@ def _worker(slot: int, jobs: Any, results: Any, status_port: int | None) -> None
         if status_port is not None:
             job = dataclasses.replace(job, status_address=f"udp:127.0.0.1:{status_port}")
         results.put(("start", slot, (job.campaign.name, job.index, job.cable_m)))
+        file_handler = None
+        if job.run_dir is not None:
+            job.run_dir.mkdir(parents=True, exist_ok=True)
+            file_handler = logging.FileHandler(job.run_dir / "companion.log")
+            file_handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+            root.addHandler(file_handler)
         try:
             res = run_trial(job)
         except Exception as exc:  # a crash is a failed trial with its reason, not a hung campaign
             res = _failed(job, f"crashed: {type(exc).__name__}: {exc}")
-            traceback.print_exc()
+            logging.getLogger(__name__).error("%s", traceback.format_exc())
+        finally:
+            if file_handler is not None:
+                root.removeHandler(file_handler)
+                file_handler.close()
         results.put(("done", slot, res))
 
 
