@@ -37,7 +37,10 @@ config field that can be turned off (measured effects in the issue report):
   excites the weak direction. Its period is counted in control periods, so it
   scales with ``sqrt(l/g)`` like everything else in the homogenized loop. It is
   off inside the dead zone (balancing upright, or hanging at rest), where the
-  estimator would not use it anyway.
+  estimator would not use it anyway. It is off by default: at 5 kHz the trained
+  DDPG policy's own torque excites enough, and the probe's headroom costs that
+  policy a whole extra swing (upright at 15 s instead of 10 s); it rescues a
+  policy whose torque barely varies (tested).
 
 The policy runs at its nominal sample period scaled to the live estimate,
 ``dt_tau sqrt(l_hat / g)`` (a discrete-time policy is homogeneous only then),
@@ -151,9 +154,9 @@ class AdaptivePendulumConfig:
     """Nominal policy sample period in scaled time (the pendulum environment's 0.05)."""
     action_limit_nd: float = 30.0
     """Normalized torque limit (the training limit, 30 N m at m = 1 kg, l = g)."""
-    probe_nd: float = 3.0
-    """Amplitude of a zero-mean square-wave probe added to the normalized torque before the
-    saturation (persistent excitation, see the module docstring); 0 disables it."""
+    probe_nd: float = 0.0
+    """Amplitude of a zero-mean square-wave probe added to the normalized torque, with its
+    headroom under the limit (persistent excitation, see the module docstring); 0: off."""
     probe_half_period: int = 3
     """Control periods per half-wave of the probe (its period scales with sqrt(l/g) too)."""
     theta0_rad: float = math.pi

@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     pend.add_argument("--rate-noise", type=float, default=None,
                       help="encoder rate noise std, rad/s (default 1e-4)")
     pend.add_argument("--probe", type=float, default=None,
-                      help="probe amplitude, normalized torque (default 3; 0: off)")
+                      help="probe amplitude, normalized torque (default 0: off)")
     cab = parser.add_argument_group("cable")
     cab.add_argument("--length", type=float, default=0.5, help="true cable length, m")
     cab.add_argument("--noise", type=float, default=0.5e-3, help="mocap noise std, m")

@@ -158,6 +158,24 @@ def test_bad_config_is_a_clear_error(field, value, match):
         replace(AdaptivePendulumConfig(), **{field: value})
 
 
+def _smooth_pump(z: np.ndarray) -> float:
+    """A swing-up whose torque barely varies for long stretches (weak excitation)."""
+    th, w = float(z[0]), float(z[1])
+    energy = 0.5 * w * w + math.cos(th)
+    return 30.0 * math.tanh(2.0 * (1.0 - energy) * (w if abs(w) > 0.05 else 0.05))
+
+
+def test_probe_rescues_a_weakly_exciting_policy():
+    """The mass step at 2 s: without the probe the estimate lags past 1 s, with it not."""
+    settle = {}
+    for probe in (0.0, 3.0):
+        cfg = AdaptivePendulumConfig(duration_s=4.0, probe_nd=probe)
+        run = run_adaptive_pendulum(_smooth_pump, cfg, np.random.default_rng(0))
+        settle[probe] = summarize(run, cfg).steps[0].settle_both_s
+    assert settle[0.0] is not None and settle[0.0] > 1.0
+    assert settle[3.0] is not None and settle[3.0] < 0.8
+
+
 def test_post_processing():
     l_m, m_kg = 7.0, 2.0
     c = np.array([1.0 / (m_kg * l_m**2), G_M_S2 / l_m])
