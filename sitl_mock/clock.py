@@ -32,6 +32,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
+_WATCHDOG_EARLY_S = 1e-6
+"""The event loop may run a timer up to its clock resolution early: that close counts as due."""
+
 
 class ClockMode(Enum):
     """What paces the simulation's frames."""
@@ -86,6 +89,8 @@ class Pacer:
         self._anchor_rtf: float | None = None
         self._answered = False
         self._waiter: asyncio.Future[bool] | None = None
+        self._deadline_s = 0.0
+        self._watchdog: asyncio.TimerHandle | None = None
         self.frames = 0
         self.answered = 0
         self.timeouts = 0
@@ -119,18 +124,34 @@ class Pacer:
             self.is_free_running = False
 
     async def _wait_answer(self, timeout_s: float) -> bool:
-        """Wait (wall time, at most ``timeout_s``) for :meth:`setpoint_arrived`; False on timeout."""
+        """Wait (wall time, at most ``timeout_s``) for :meth:`setpoint_arrived`; False on timeout.
+
+        One watchdog timer serves many waits: it is armed when none is pending
+        and, when it fires before the current wait's deadline, re-armed for it.
+        Answered frames thus schedule and cancel no timer of their own.
+        """
         if self._answered:
             return True
         loop = asyncio.get_running_loop()
         waiter: asyncio.Future[bool] = loop.create_future()
-        timer = loop.call_later(timeout_s, _expire, waiter)
         self._waiter = waiter
+        self._deadline_s = loop.time() + timeout_s
+        if self._watchdog is None:
+            self._watchdog = loop.call_at(self._deadline_s, self._on_watchdog, loop)
         try:
             return await waiter
         finally:
-            timer.cancel()
             self._waiter = None
+
+    def _on_watchdog(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._watchdog = None
+        waiter = self._waiter
+        if waiter is None or waiter.done():
+            return
+        if loop.time() >= self._deadline_s - _WATCHDOG_EARLY_S:
+            waiter.set_result(False)  # the lockstep bound elapsed: the wait ends unanswered
+        else:
+            self._watchdog = loop.call_at(self._deadline_s, self._on_watchdog, loop)
 
     def _reanchor(self, sim_s: float, rtf: float) -> None:
         self._anchor_wall_s = self._wall()
@@ -211,8 +232,3 @@ class Pacer:
         else:
             await asyncio.sleep(0)
 
-
-def _expire(waiter: asyncio.Future[bool]) -> None:
-    """The lockstep bound elapsed: the wait ends unanswered."""
-    if not waiter.done():
-        waiter.set_result(False)

@@ -255,6 +255,8 @@ class TelemetryScheduler:
     def __init__(self, rates_hz: dict[int, float] | None = None) -> None:
         self._interval_s: dict[int, float] = {}
         self._next_s: dict[int, float] = {}
+        self._earliest_s = math.inf
+        """The earliest deadline of all streams: before it no stream is due (most frames)."""
         for msg_id, rate in (rates_hz or DEFAULT_RATES_HZ).items():
             self._set_rate(msg_id, rate)
 
@@ -262,9 +264,11 @@ class TelemetryScheduler:
         if rate_hz <= 0.0:
             self._interval_s.pop(msg_id, None)
             self._next_s.pop(msg_id, None)
+            self._earliest_s = min(self._next_s.values(), default=math.inf)
             return
         self._interval_s[msg_id] = 1.0 / min(rate_hz, MAX_RATE_HZ)
         self._next_s[msg_id] = 0.0  # a new interval starts with the next frame
+        self._earliest_s = 0.0
 
     def interval_us(self, msg_id: int) -> int:
         """MESSAGE_INTERVAL.interval_us: -1 off, else the interval in microseconds."""
@@ -285,6 +289,8 @@ class TelemetryScheduler:
 
     def due(self, t_s: float) -> list[int]:
         """Streams whose deadline has passed; their deadlines move on by whole intervals."""
+        if t_s + 1e-9 < self._earliest_s:
+            return []
         out = []
         for msg_id, next_s in self._next_s.items():
             if t_s + 1e-9 >= next_s:
@@ -292,6 +298,7 @@ class TelemetryScheduler:
                 interval = self._interval_s[msg_id]
                 k = max(1, math.floor((t_s - next_s) / interval) + 1)
                 self._next_s[msg_id] = next_s + k * interval
+        self._earliest_s = min(self._next_s.values(), default=math.inf)
         return out
 
 
