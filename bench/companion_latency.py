@@ -38,7 +38,7 @@ import numpy as np
 
 from companion.config import config_from_dict
 from companion.daemon import Daemon
-from companion.estimation import PoliciesCable
+from companion.estimator import PoliciesCable
 from companion.homogenized import PhysicalParams, PolicyLoadError, PolicyRunner, load_artifact
 from companion.supervisor import Phase
 from policies.artifacts import SCHEMA_VERSION, PolicyManifest, save_artifact

@@ -7,45 +7,27 @@ and defaults to the paper's set-up (Quanser QDrone, M = 0.85 kg, a 62 g load on 
 ``udpin:127.0.0.1:14540``). Unknown keys are rejected and every error names the
 key path and the problem (``ConfigError: safety.tilt_max_deg: must be in (0, 60],
 got 75``). ``companion/companion.example.yaml`` is the annotated reference.
+The generic YAML-to-dataclass checking lives in :mod:`companion.yaml_schema`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import math
-import types
-import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import yaml
+
+from companion.yaml_schema import ConfigError as ConfigError  # re-exported
+from companion.yaml_schema import build_dataclass, require, to_plain
 
 SCHEMA_VERSION: int = 1
 """The one schema this module reads."""
 
 Vec3 = tuple[float, float, float]
-T = TypeVar("T")
-
-
-class ConfigError(ValueError):
-    """A configuration problem; the message starts with the key path."""
-
-
-class _FieldError(Exception):
-    """Raised by a section's checks with the key relative to that section."""
-
-    def __init__(self, key: str, message: str) -> None:
-        super().__init__(f"{key}: {message}")
-        self.key = key
-        self.message = message
-
-
-def _require(ok: bool, key: str, message: str) -> None:
-    if not ok:
-        raise _FieldError(key, message)
 
 
 class UpAxis(enum.Enum):
@@ -123,19 +105,19 @@ class MocapConfig:
     def __post_init__(self) -> None:
         for key in ("command_port", "data_port"):
             port = getattr(self, key)
-            _require(0 <= port <= 65535, key, f"must be a port number 0..65535, got {port}")
-        _require(
+            require(0 <= port <= 65535, key, f"must be a port number 0..65535, got {port}")
+        require(
             1.0 <= self.rate_hz <= 2000.0, "rate_hz", f"must be in [1, 2000] Hz, got {self.rate_hz}"
         )
-        _require(
+        require(
             bool(self.drone_body) or self.drone_id is not None,
             "drone_body",
             "give a name or drone_id",
         )
-        _require(
+        require(
             bool(self.load_body) or self.load_id is not None, "load_body", "give a name or load_id"
         )
-        _require(self.first_frame_timeout_s > 0, "first_frame_timeout_s", "must be > 0")
+        require(self.first_frame_timeout_s > 0, "first_frame_timeout_s", "must be > 0")
 
     @property
     def period_s(self) -> float:
@@ -175,20 +157,20 @@ class LinkConfig:
     """Drone pose to the autopilot as external vision (30-50 Hz for EKF2)."""
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self.url.startswith(("udpin:", "udpout:", "udp:")) and self.url.count(":") == 2,
             "url",
             f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {self.url!r}",
         )
         for key in ("system_id", "component_id", "target_system", "target_component"):
             v = getattr(self, key)
-            _require(v is None or 1 <= v <= 255, key, f"must be in 1..255, got {v}")
-        _require(0.2 <= self.heartbeat_hz <= 10.0, "heartbeat_hz", "must be in [0.2, 10] Hz")
-        _require(self.connect_timeout_s > 0, "connect_timeout_s", "must be > 0")
-        _require(self.command_timeout_s > 0, "command_timeout_s", "must be > 0")
-        _require(0 <= self.command_retries <= 10, "command_retries", "must be in 0..10")
-        _require(self.link_lost_after_s > 0, "link_lost_after_s", "must be > 0")
-        _require(
+            require(v is None or 1 <= v <= 255, key, f"must be in 1..255, got {v}")
+        require(0.2 <= self.heartbeat_hz <= 10.0, "heartbeat_hz", "must be in [0.2, 10] Hz")
+        require(self.connect_timeout_s > 0, "connect_timeout_s", "must be > 0")
+        require(self.command_timeout_s > 0, "command_timeout_s", "must be > 0")
+        require(0 <= self.command_retries <= 10, "command_retries", "must be in 0..10")
+        require(self.link_lost_after_s > 0, "link_lost_after_s", "must be > 0")
+        require(
             4.0 <= self.vision_rate_hz <= 100.0,
             "vision_rate_hz",
             f"must be in [4, 100] Hz (EKF2 wants 30-50), got {self.vision_rate_hz}",
@@ -217,33 +199,33 @@ class VehicleConfig:
     """Speed of transfers (go to start, return)."""
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             0.05 <= self.drone_mass_kg <= 50.0,
             "drone_mass_kg",
             f"must be in [0.05, 50] kg, got {self.drone_mass_kg}",
         )
-        _require(
+        require(
             0.0 < self.load_mass_kg <= 20.0,
             "load_mass_kg",
             f"must be in (0, 20] kg, got {self.load_mass_kg}",
         )
-        _require(
+        require(
             0.05 <= self.cable_length_m <= 20.0,
             "cable_length_m",
             f"must be in [0.05, 20] m, got {self.cable_length_m}",
         )
-        _require(
+        require(
             0.05 <= self.hover_thrust_nd <= 0.95,
             "hover_thrust_nd",
             f"must be in [0.05, 0.95], got {self.hover_thrust_nd}",
         )
-        _require(
+        require(
             0.2 <= self.takeoff_altitude_m <= 50.0, "takeoff_altitude_m", "must be in [0.2, 50] m"
         )
-        _require(
+        require(
             0.05 <= self.takeoff_speed_m_s <= 5.0, "takeoff_speed_m_s", "must be in [0.05, 5] m/s"
         )
-        _require(0.05 <= self.max_speed_m_s <= 10.0, "max_speed_m_s", "must be in [0.05, 10] m/s")
+        require(0.05 <= self.max_speed_m_s <= 10.0, "max_speed_m_s", "must be in [0.05, 10] m/s")
 
     @property
     def mass_ratio(self) -> float:
@@ -263,7 +245,7 @@ class PolicyConfig:
     """Another artifact folder (default: the shipped ``policies/zoo``)."""
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             bool(self.name) and "/" not in self.name,
             "name",
             f"must be an artifact name, got {self.name!r}",
@@ -302,14 +284,14 @@ class MissionConfig:
     def __post_init__(self) -> None:
         ax = self.swing_axis_ned
         norm = math.hypot(ax[0], ax[1])
-        _require(abs(ax[2]) < 1e-9, "swing_axis_ned", f"must be horizontal (z = 0), got {ax}")
-        _require(norm > 1e-6, "swing_axis_ned", "must not be zero")
-        _require(self.settle_swing_rad > 0, "settle_swing_rad", "must be > 0")
-        _require(self.settle_dwell_s >= 0, "settle_dwell_s", "must be >= 0")
-        _require(self.settle_timeout_s > 0, "settle_timeout_s", "must be > 0")
-        _require(self.swing_duration_tau > 0, "swing_duration_tau", "must be > 0")
-        _require(self.hold_s >= 0, "hold_s", "must be >= 0")
-        _require(self.arrive_radius_m > 0, "arrive_radius_m", "must be > 0")
+        require(abs(ax[2]) < 1e-9, "swing_axis_ned", f"must be horizontal (z = 0), got {ax}")
+        require(norm > 1e-6, "swing_axis_ned", "must not be zero")
+        require(self.settle_swing_rad > 0, "settle_swing_rad", "must be > 0")
+        require(self.settle_dwell_s >= 0, "settle_dwell_s", "must be >= 0")
+        require(self.settle_timeout_s > 0, "settle_timeout_s", "must be > 0")
+        require(self.swing_duration_tau > 0, "swing_duration_tau", "must be > 0")
+        require(self.hold_s >= 0, "hold_s", "must be >= 0")
+        require(self.arrive_radius_m > 0, "arrive_radius_m", "must be > 0")
 
     @property
     def axis_unit_ned(self) -> Vec3:
@@ -339,7 +321,7 @@ class GeofenceConfig:
 
     def __post_init__(self) -> None:
         for i, axis in enumerate("xyz"):
-            _require(
+            require(
                 self.min_ned_m[i] < self.max_ned_m[i],
                 "min_ned_m",
                 f"{axis}: min {self.min_ned_m[i]} must be below max {self.max_ned_m[i]}",
@@ -367,17 +349,17 @@ class SafetyConfig:
     """Bound on hold + land after SIGINT/SIGTERM before the daemon exits anyway."""
 
     def __post_init__(self) -> None:
-        _require(0 <= self.geofence_margin_m < 1.0, "geofence_margin_m", "must be in [0, 1) m")
-        _require(
+        require(0 <= self.geofence_margin_m < 1.0, "geofence_margin_m", "must be in [0, 1) m")
+        require(
             0 < self.tilt_max_deg <= 60.0,
             "tilt_max_deg",
             f"must be in (0, 60], got {self.tilt_max_deg}",
         )
-        _require(1 <= self.stale_frames_hold <= 10000, "stale_frames_hold", "must be in 1..10000")
-        _require(self.stale_s_land > 0, "stale_s_land", "must be > 0")
-        _require(0 <= self.validity_margin < 0.5, "validity_margin", "must be in [0, 0.5)")
-        _require(0 <= self.min_cable_confidence <= 1, "min_cable_confidence", "must be in [0, 1]")
-        _require(self.shutdown_timeout_s > 0, "shutdown_timeout_s", "must be > 0")
+        require(1 <= self.stale_frames_hold <= 10000, "stale_frames_hold", "must be in 1..10000")
+        require(self.stale_s_land > 0, "stale_s_land", "must be > 0")
+        require(0 <= self.validity_margin < 0.5, "validity_margin", "must be in [0, 0.5)")
+        require(0 <= self.min_cable_confidence <= 1, "min_cable_confidence", "must be in [0, 1]")
+        require(self.shutdown_timeout_s > 0, "shutdown_timeout_s", "must be > 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -392,7 +374,7 @@ class LogsConfig:
     """A SIGKILL loses at most this much of the per-frame log."""
 
     def __post_init__(self) -> None:
-        _require(0 < self.flush_interval_s <= 1.0, "flush_interval_s", "must be in (0, 1] s")
+        require(0 < self.flush_interval_s <= 1.0, "flush_interval_s", "must be in (0, 1] s")
 
 
 @dataclass(frozen=True, slots=True)
@@ -405,18 +387,18 @@ class StatusConfig:
     rate_hz: float = 10.0
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self.address.startswith(("udp:", "unix:")),
             "address",
             f"expected udp:HOST:PORT or unix:PATH, got {self.address!r}",
         )
         if self.address.startswith("udp:"):
-            _require(
+            require(
                 self.address.count(":") == 2,
                 "address",
                 f"expected udp:HOST:PORT, got {self.address!r}",
             )
-        _require(0.2 <= self.rate_hz <= 50.0, "rate_hz", "must be in [0.2, 50] Hz")
+        require(0.2 <= self.rate_hz <= 50.0, "rate_hz", "must be in [0.2, 50] Hz")
 
 
 @dataclass(frozen=True, slots=True)
@@ -434,97 +416,11 @@ class CompanionConfig:
     status: StatusConfig = field(default_factory=StatusConfig)
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self.schema_version == SCHEMA_VERSION,
             "schema_version",
             f"this companion reads schema_version {SCHEMA_VERSION}, got {self.schema_version}",
         )
-
-
-# --------------------------------------------------------------------------- loader
-
-
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
-def _convert(tp: Any, value: Any, path: str) -> Any:
-    """Convert one YAML value to the annotated type ``tp`` or raise ConfigError at ``path``."""
-    origin = typing.get_origin(tp)
-    if origin in (typing.Union, types.UnionType):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        non_none = [a for a in args if a is not type(None)]
-        return _convert(non_none[0], value, path)
-    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        return _build(tp, value, path)
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{path}: expected a list of {len(args)} numbers, got {value!r}")
-        if len(value) != len(args):
-            raise ConfigError(f"{path}: expected {len(args)} entries, got {len(value)}")
-        return tuple(
-            _convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True))
-        )
-    if isinstance(tp, type) and issubclass(tp, enum.Enum):
-        allowed = [m.value for m in tp]
-        if value not in allowed:
-            raise ConfigError(
-                f"{path}: must be one of {', '.join(map(str, allowed))}; got {value!r}"
-            )
-        return tp(value)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{path}: expected true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path}: expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, str):
-            # PyYAML reads 1e-3 (no dot) as a string: accept what float() reads.
-            try:
-                value = float(value)
-            except ValueError:
-                raise ConfigError(f"{path}: expected a number, got {value!r}") from None
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{path}: expected a number, got {value!r}")
-        f = float(value)
-        if not math.isfinite(f):
-            raise ConfigError(f"{path}: expected a finite number, got {value!r}")
-        return f
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{path}: expected a string, got {value!r}")
-        return value
-    if tp is Path:
-        if not isinstance(value, str) or not value:
-            raise ConfigError(f"{path}: expected a path, got {value!r}")
-        return Path(value).expanduser()
-    raise ConfigError(f"{path}: unsupported type {_type_name(tp)}")  # pragma: no cover
-
-
-def _build(cls: type[T], data: Any, path: str) -> T:
-    """Build the dataclass ``cls`` from a mapping, rejecting unknown keys."""
-    where = path or "the file"
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: expected a mapping of keys, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
-    prefix = f"{path}." if path else ""
-    for key in data:
-        if key not in names:
-            raise ConfigError(f"{prefix}{key}: unknown key (known: {', '.join(names)})")
-    kwargs = {k: _convert(hints[k], v, f"{prefix}{k}") for k, v in data.items()}
-    try:
-        return cls(**kwargs)
-    except _FieldError as exc:
-        raise ConfigError(f"{prefix}{exc.key}: {exc.message}") from None
 
 
 def config_from_dict(data: Mapping[str, Any] | None) -> CompanionConfig:
@@ -535,7 +431,7 @@ def config_from_dict(data: Mapping[str, Any] | None) -> CompanionConfig:
         raise ConfigError(
             f"schema_version: missing (this companion reads schema_version {SCHEMA_VERSION})"
         )
-    return _build(CompanionConfig, data, "")
+    return build_dataclass(CompanionConfig, data, "")
 
 
 def load_config(path: Path | str) -> CompanionConfig:
@@ -560,12 +456,4 @@ def load_config(path: Path | str) -> CompanionConfig:
 
 def config_to_dict(cfg: Any) -> Any:
     """The configuration as plain YAML-ready values (enums by value, paths as strings)."""
-    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
-        return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
-    if isinstance(cfg, enum.Enum):
-        return cfg.value
-    if isinstance(cfg, Path):
-        return str(cfg)
-    if isinstance(cfg, tuple):
-        return [config_to_dict(v) for v in cfg]
-    return cfg
+    return to_plain(cfg)

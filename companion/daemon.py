@@ -42,7 +42,7 @@ import numpy as np
 
 from companion.adapters import frame_input, link_config_from, natnet_config_from, quat_to_rpy
 from companion.config import CompanionConfig, LinkBackend
-from companion.estimation import CableSource
+from companion.estimator import CableSource
 from companion.homogenized import PolicyRunner
 from companion.link.base import FlightMode, LandedState, LinkError
 from companion.link.mavlink import MavlinkLink
@@ -280,7 +280,8 @@ class Daemon:
         A lockstep vehicle pairs setpoints with frames by arrival, so an extra setpoint
         while frames flow would shift every later answer by a frame: ticks are rare.
         Before the first frame, one every ``HELLO_PERIOD_S`` (the stream's start, and the
-        lockstep hello). After it, on the autopilot's clock (telemetry ``time_boot_ms``):
+        lockstep hello). After it, only once no frame arrived for ``tick_s`` of local time,
+        and then on the autopilot's clock (telemetry ``time_boot_ms``):
         the first once it ran ``stale_frames_hold`` periods (at least 0.1 s) past the last
         frame, then one per two periods it advances; with no fresh telemetry (the link is
         down too), the same on the local clock.
@@ -295,6 +296,8 @@ class Daemon:
             self._synthetic_t_s += HELLO_PERIOD_S
             return FrameInput(self._synthetic_t_s, 0, None, None, None, is_synthetic=True)
         number = self._last_frame.frame_number
+        if now - self._last_frame.recv_time_s < max(self.tick_s, 2.0 * period):
+            return None  # frames are still arriving (a backlog is not an outage)
         first_after_s = max(0.1, self.cfg.safety.stale_frames_hold * period)
         v = self.link.status.value
         if v is not None and self.link.is_link_alive() and self._last_frame_vehicle_ms is not None:

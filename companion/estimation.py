@@ -7,7 +7,7 @@ steady-state Kalman filter of a constant-velocity model, run on the frame
 timestamps), the cable attachment point (pose + body offset), the cable direction
 ``n`` (unit, drone to load), the two-axis swing angles and rates, the cable length
 (geometric and dynamic estimates from :mod:`policies.cable`, fed by the wrapper
-:class:`Estimator`) and the mass ratio from the configuration, each with a validity
+:class:`companion.estimator.Estimator`) and the mass ratio from the configuration, each with a validity
 flag.
 
 Swing angles follow the paper's driver-load sign convention (``eq:qq1``/``eq:qq2``,
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,19 +31,6 @@ Array = NDArray[np.float64]
 
 _NAN3 = np.full(3, np.nan)
 _NAN2 = np.full(2, np.nan)
-
-
-class CableEstimateLike(Protocol):
-    """What the companion reads from a :mod:`policies.cable` estimate."""
-
-    @property
-    def length_m(self) -> float: ...
-    @property
-    def sigma_m(self) -> float: ...
-    @property
-    def confidence(self) -> float: ...
-    @property
-    def is_valid(self) -> bool: ...
 
 
 # --------------------------------------------------------------------------- alpha-beta
@@ -342,141 +329,16 @@ def with_cable_length(est: Estimate, length_m: float, sigma_m: float, valid: boo
     )
 
 
-# --------------------------------------------------------------------------- cable + wrapper
+# The cable sources and the stateful wrapper live in :mod:`companion.estimator`;
+# they are importable from here too.
+_ESTIMATOR_NAMES = frozenset(
+    {"CableReading", "CableSource", "ConfiguredCable", "PoliciesCable", "Estimator"}
+)
 
 
-@dataclass(frozen=True, slots=True)
-class CableReading:
-    """The cable length the homogenization uses, and both estimates for the logs."""
+def __getattr__(name: str) -> Any:
+    if name in _ESTIMATOR_NAMES:
+        from companion import estimator
 
-    length_m: float
-    sigma_m: float
-    is_valid: bool
-    confidence: float
-    geometric_m: float = math.nan
-    dynamic_m: float = math.nan
-
-
-class CableSource(Protocol):
-    """Anything that turns frames into a :class:`CableReading` (see :mod:`policies.cable`)."""
-
-    def update(
-        self,
-        t_s: float,
-        drone_pos_ned_m: Array | None,
-        drone_q_wxyz: Array | None,
-        load_pos_ned_m: Array | None,
-        est: Estimate | None,
-    ) -> CableReading: ...
-
-
-@dataclass(frozen=True, slots=True)
-class ConfiguredCable:
-    """The configured length, taken as measured (``policy.cable_length_source: configured``)."""
-
-    length_m: float
-
-    def update(
-        self,
-        t_s: float,
-        drone_pos_ned_m: Array | None,
-        drone_q_wxyz: Array | None,
-        load_pos_ned_m: Array | None,
-        est: Estimate | None,
-    ) -> CableReading:
-        """Always the configured value, valid, full confidence."""
-        return CableReading(self.length_m, 0.0, True, 1.0)
-
-
-class PoliciesCable:
-    """Both estimators of :mod:`policies.cable`; the configured source decides which one flies.
-
-    ``source`` is ``"geometric"`` or ``"dynamic"``; the other estimate is still computed
-    and logged. A frame without the drone is passed on as NaN (the estimators count it).
-    """
-
-    def __init__(self, source: str, attach_offset_body_m: Array, prior_length_m: float) -> None:
-        from policies.cable import (
-            DynamicCableConfig,
-            DynamicCableEstimator,
-            GeometricCableConfig,
-            GeometricCableEstimator,
-        )
-
-        if source not in ("geometric", "dynamic"):
-            raise ValueError(f"cable source must be geometric or dynamic, got {source!r}")
-        offset = tuple(float(v) for v in attach_offset_body_m)
-        self.source = source
-        self.geometric = GeometricCableEstimator(GeometricCableConfig(attach_offset_body_m=offset))  # type: ignore[arg-type]
-        self.dynamic = DynamicCableEstimator(
-            DynamicCableConfig(attach_offset_body_m=offset, l_prior_m=prior_length_m)  # type: ignore[arg-type]
-        )
-
-    def update(
-        self,
-        t_s: float,
-        drone_pos_ned_m: Array | None,
-        drone_q_wxyz: Array | None,
-        load_pos_ned_m: Array | None,
-        est: Estimate | None,
-    ) -> CableReading:
-        """Feed both estimators one frame; the chosen one's length, both for the logs."""
-        p = _NAN3 if drone_pos_ned_m is None else drone_pos_ned_m
-        q = np.array([math.nan] * 4) if drone_q_wxyz is None else drone_q_wxyz
-        g = self.geometric.update(t_s, p, q, load_pos_ned_m)
-        d = self.dynamic.update(t_s, p, q, load_pos_ned_m)
-        c = g if self.source == "geometric" else d
-        return CableReading(c.length_m, c.sigma_m, c.is_valid, c.confidence, g.length_m, d.length_m)
-
-
-class Estimator:
-    """Thin stateful wrapper: the pure :func:`estimate_update` plus a cable source.
-
-    :meth:`update` is the latency-critical part (kinematics, with the cable reading
-    of the previous frame); :meth:`update_cable` feeds the cable estimators and runs
-    after the setpoint has left (the cable length changes slowly and is locked for
-    the swing anyway).
-    """
-
-    def __init__(self, params: EstimationParams, cable: CableSource) -> None:
-        self.params = params
-        self.cable = cable
-        self.state = EstimatorState()
-        self.last: Estimate | None = None
-        self.last_cable = CableReading(math.nan, math.nan, False, 0.0)
-
-    def update(
-        self,
-        t_s: float,
-        drone_pos_ned_m: Array | None,
-        drone_q_wxyz: Array | None,
-        load_pos_ned_m: Array | None,
-    ) -> Estimate:
-        """Fuse one frame (``None`` for an untracked body) and return the estimate at ``t_s``."""
-        reading = self.last_cable
-        self.state, est = estimate_update(
-            self.state,
-            t_s,
-            drone_pos_ned_m,
-            drone_q_wxyz,
-            load_pos_ned_m,
-            self.params,
-            (reading.length_m, reading.sigma_m, reading.is_valid),
-            reading.geometric_m,
-            reading.dynamic_m,
-        )
-        self.last = est
-        return est
-
-    def update_cable(
-        self,
-        t_s: float,
-        drone_pos_ned_m: Array | None,
-        drone_q_wxyz: Array | None,
-        load_pos_ned_m: Array | None,
-    ) -> CableReading:
-        """Feed the cable source the same frame; the next :meth:`update` uses the result."""
-        self.last_cable = self.cable.update(
-            t_s, drone_pos_ned_m, drone_q_wxyz, load_pos_ned_m, self.last
-        )
-        return self.last_cable
+        return getattr(estimator, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

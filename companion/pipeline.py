@@ -26,12 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.config import CompanionConfig, ControlMode
-from companion.estimation import (
-    CableSource,
-    Estimate,
-    EstimationParams,
-    Estimator,
-)
+from companion.estimation import Estimate, EstimationParams
+from companion.estimator import CableSource, Estimator
 from companion.homogenized import PolicyCommand, PolicyRunner, SwingState
 from companion.setpoints import (
     AttitudeParams,

@@ -24,11 +24,13 @@ Failsafes (each an :class:`AbortReason` with a readable message):
 * the vehicle leaving OFFBOARD on its own (its failsafe, a pilot): hold without
   fighting it, then land; disarmed in flight: idle;
 * SIGINT/SIGTERM (``Observation.stop_requested``): hold, then land.
+
+The vocabulary (:class:`Phase`, :class:`Event`, :class:`AbortReason`, :data:`TRANSITIONS`)
+lives in :mod:`companion.phases` and is re-exported here.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, replace
 
@@ -36,130 +38,34 @@ import numpy as np
 from numpy.typing import NDArray
 
 from companion.estimation import Estimate
+from companion.phases import (
+    ACTIVE_PHASES,
+    AIRBORNE_PHASES,
+    TRANSITIONS,
+    AbortReason,
+    Event,
+    Phase,
+    next_phase,
+)
 from policies.models import G_M_S2
 
 Array = NDArray[np.float64]
 
-
-class Phase(enum.Enum):
-    """Phases of one mission."""
-
-    CONNECT = "connect"
-    PREFLIGHT = "preflight"
-    ARM = "arm"
-    TAKEOFF = "takeoff"
-    GO_TO_START = "go_to_start"
-    SETTLE = "settle"
-    SWING = "swing"
-    HOLD = "hold"
-    LAND = "land"
-    IDLE = "idle"
-
-    @property
-    def is_airborne(self) -> bool:
-        """Phases in which the vehicle may be off the ground."""
-        return self in _AIRBORNE
-
-
-_AIRBORNE = frozenset(
-    {Phase.TAKEOFF, Phase.GO_TO_START, Phase.SETTLE, Phase.SWING, Phase.HOLD, Phase.LAND}
-)
-_ACTIVE = frozenset({Phase.TAKEOFF, Phase.GO_TO_START, Phase.SETTLE, Phase.SWING})
-"""Airborne phases the companion is actively flying (a failsafe turns them into a hold)."""
-
-
-class Event(enum.Enum):
-    """What can happen between two ticks."""
-
-    LINK_UP = "link_up"
-    PREFLIGHT_OK = "preflight_ok"
-    ARMED = "armed"
-    TAKEOFF_DONE = "takeoff_done"
-    AT_START = "at_start"
-    SETTLED = "settled"
-    SWING_DONE = "swing_done"
-    HOLD_DONE = "hold_done"
-    LANDED = "landed"
-    ABORT = "abort"
-    """A failsafe that holds first."""
-    ABORT_LAND = "abort_land"
-    """A failsafe that lands now."""
-    REFUSED = "refused"
-    """Refusal before take-off (preflight, arming)."""
-    DISARMED = "disarmed"
-    """The vehicle disarmed while the companion believed it airborne."""
-    GAVE_UP = "gave_up"
-    """Landing not confirmed in time: the companion stops, the autopilot keeps landing."""
-
-
-class AbortReason(enum.Enum):
-    """Why a mission stopped early; ``.message`` reads well in a log."""
-
-    MOCAP_STALE = "mocap_stale"
-    MOCAP_LOST = "mocap_lost"
-    LINK_LOST = "link_lost"
-    CABLE_OUT_OF_RANGE = "cable_out_of_range"
-    CABLE_UNMEASURED = "cable_unmeasured"
-    MASS_RATIO_OUT_OF_RANGE = "mass_ratio_out_of_range"
-    TILT_LIMIT = "tilt_limit"
-    GEOFENCE = "geofence"
-    LEFT_OFFBOARD = "left_offboard"
-    VEHICLE_DISARMED = "vehicle_disarmed"
-    OPERATOR_STOP = "operator_stop"
-    NO_AUTOPILOT = "no_autopilot"
-    PREFLIGHT_FAILED = "preflight_failed"
-    ARM_FAILED = "arm_failed"
-    TIMEOUT = "timeout"
-
-    @property
-    def message(self) -> str:
-        """One readable sentence."""
-        return _MESSAGES[self]
-
-
-_MESSAGES: dict[AbortReason, str] = {
-    AbortReason.MOCAP_STALE: "motion capture lost the drone: holding on the last good estimate",
-    AbortReason.MOCAP_LOST: "motion capture lost the drone for too long: landing",
-    AbortReason.LINK_LOST: "MAVLink link to the autopilot lost: the autopilot's offboard-loss failsafe is in charge",
-    AbortReason.CABLE_OUT_OF_RANGE: "measured cable length is outside the policy's validity range: refusing to swing",
-    AbortReason.CABLE_UNMEASURED: "no valid cable length measurement: refusing to swing",
-    AbortReason.MASS_RATIO_OUT_OF_RANGE: "mass ratio is outside the policy's validity range: refusing to fly it",
-    AbortReason.TILT_LIMIT: "tilt limit exceeded: holding",
-    AbortReason.GEOFENCE: "geofence breached: holding inside the fence",
-    AbortReason.LEFT_OFFBOARD: "the autopilot left OFFBOARD on its own: not fighting it, holding then landing",
-    AbortReason.VEHICLE_DISARMED: "the vehicle disarmed in flight",
-    AbortReason.OPERATOR_STOP: "operator stop (signal): holding, then landing",
-    AbortReason.NO_AUTOPILOT: "no autopilot HEARTBEAT (accepted) within the connect timeout: not flying",
-    AbortReason.PREFLIGHT_FAILED: "preflight checks failed: not arming",
-    AbortReason.ARM_FAILED: "arming or the switch to OFFBOARD failed",
-    AbortReason.TIMEOUT: "a phase took too long",
-}
-
-
-TRANSITIONS: dict[tuple[Phase, Event], Phase] = {
-    (Phase.CONNECT, Event.LINK_UP): Phase.PREFLIGHT,
-    (Phase.PREFLIGHT, Event.PREFLIGHT_OK): Phase.ARM,
-    (Phase.ARM, Event.ARMED): Phase.TAKEOFF,
-    (Phase.TAKEOFF, Event.TAKEOFF_DONE): Phase.GO_TO_START,
-    (Phase.GO_TO_START, Event.AT_START): Phase.SETTLE,
-    (Phase.SETTLE, Event.SETTLED): Phase.SWING,
-    (Phase.SWING, Event.SWING_DONE): Phase.HOLD,
-    (Phase.HOLD, Event.HOLD_DONE): Phase.LAND,
-    (Phase.LAND, Event.LANDED): Phase.IDLE,
-    **{(p, Event.REFUSED): Phase.IDLE for p in (Phase.CONNECT, Phase.PREFLIGHT, Phase.ARM)},
-    **{(p, Event.ABORT): Phase.HOLD for p in _ACTIVE},
-    **{(p, Event.ABORT_LAND): Phase.LAND for p in (*_ACTIVE, Phase.HOLD)},
-    **{(p, Event.DISARMED): Phase.IDLE for p in _AIRBORNE},
-    (Phase.LAND, Event.GAVE_UP): Phase.IDLE,
-}
-"""The whole phase machine. Anything not listed keeps the phase."""
-
-
-def next_phase(phase: Phase, event: Event | None) -> Phase:
-    """Table look-up; an unlisted pair (or no event) keeps the phase."""
-    if event is None:
-        return phase
-    return TRANSITIONS.get((phase, event), phase)
+__all__ = [
+    "TRANSITIONS",
+    "AbortReason",
+    "Decision",
+    "Event",
+    "Observation",
+    "Phase",
+    "SupervisorParams",
+    "SupervisorState",
+    "ValidityRange",
+    "check_validity",
+    "derive_event",
+    "next_phase",
+    "supervisor_step",
+]
 
 
 @dataclass(frozen=True, slots=True)
@@ -336,31 +242,31 @@ def derive_event(
     if obs.stop_requested:
         if ground:
             return Event.REFUSED, AbortReason.OPERATOR_STOP, "stopped before take-off"
-        if ph in _ACTIVE:
+        if ph in ACTIVE_PHASES:
             return Event.ABORT, AbortReason.OPERATOR_STOP, ""
     # -- vehicle disarmed while airborne (after the take-off has begun)
-    if ph in _AIRBORNE and not obs.armed and obs.link_up:
+    if ph in AIRBORNE_PHASES and not obs.armed and obs.link_up:
         if ph is Phase.LAND:
             return Event.LANDED, None, ""
         return Event.DISARMED, AbortReason.VEHICLE_DISARMED, ""
     # -- mocap: hold after N stale frames, land after stale_s_land
-    if ph in _AIRBORNE and ph is not Phase.LAND:
+    if ph in AIRBORNE_PHASES and ph is not Phase.LAND:
         lost_s = t - s.last_good_t_s if est.drone_stale_frames else 0.0
         if est.drone_stale_frames and lost_s >= p.stale_s_land:
             return Event.ABORT_LAND, AbortReason.MOCAP_LOST, f"drone untracked for {lost_s:.2f} s"
         stale_hold = est.drone_stale_frames >= p.stale_frames_hold or (
             est.drone_stale_frames > 0 and lost_s >= p.stale_frames_hold * p.frame_period_s
         )
-        if stale_hold and ph in _ACTIVE:
+        if stale_hold and ph in ACTIVE_PHASES:
             return (
                 Event.ABORT,
                 AbortReason.MOCAP_STALE,
                 f"{est.drone_stale_frames} frames without the drone",
             )
     # -- link
-    if not obs.link_up and ph in _ACTIVE:
+    if not obs.link_up and ph in ACTIVE_PHASES:
         return Event.ABORT, AbortReason.LINK_LOST, ""
-    if ph in _ACTIVE and est.drone_valid and est.drone_stale_frames == 0:
+    if ph in ACTIVE_PHASES and est.drone_valid and est.drone_stale_frames == 0:
         if est.tilt_rad > p.tilt_breach_rad:
             return Event.ABORT, AbortReason.TILT_LIMIT, f"tilt {math.degrees(est.tilt_rad):.1f} deg"
         pos = est.drone_pos_ned_m

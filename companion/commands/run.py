@@ -30,7 +30,7 @@ def build_daemon(cfg: object, run_dir: Path | None) -> object:
     """The :class:`companion.daemon.Daemon` for a checked configuration (policy and cable source)."""
     from companion.config import CableLengthSource, CompanionConfig
     from companion.daemon import Daemon
-    from companion.estimation import CableSource, ConfiguredCable, PoliciesCable
+    from companion.estimator import CableSource, ConfiguredCable, PoliciesCable
     from companion.homogenized import PhysicalParams, load_artifact
 
     assert isinstance(cfg, CompanionConfig)

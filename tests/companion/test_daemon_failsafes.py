@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 from companion.daemon import Daemon
-from companion.estimation import ConfiguredCable
+from companion.estimator import ConfiguredCable
 from companion.logs.framelog import read_framelog
 from companion.status import parse_status
 from companion.supervisor import AbortReason, Phase
@@ -70,24 +70,28 @@ async def test_mocap_dropped_holds_then_lands(tmp_path: Path) -> None:
 async def test_link_down_autopilot_failsafe_then_rejoin(tmp_path: Path) -> None:
     # The vehicle waits at most 50 ms for an answer that the downed link swallows (a longer
     # lockstep stall would look like a mocap outage to the companion, which it is on a vehicle).
-    opts = lockstep_options(
-        seed=3, lockstep_timeout_s=0.05, params={"COM_FAIL_ACT_T": 0.5, "COM_OBL_RC_ACT": 5}
-    )
+    # lockstep_options sends HEARTBEAT at 10 Hz of simulation time: the 1 s wall-clock
+    # link-loss threshold does not fire just because a loaded machine runs the vehicle slowly.
+    params = {"COM_FAIL_ACT_T": 0.5, "COM_OBL_RC_ACT": 5}
+    opts = lockstep_options(seed=3, lockstep_timeout_s=0.05, params=params)
     async with MockVehicle.start(opts) as v:
         cfg = companion_config(v, tmp_path, link={"link_lost_after_s": 1.0})
-        loop = asyncio.get_running_loop()
+        restored: list[Any] = []
 
         def on_frame(k: int, d: Daemon) -> None:
             if d.pipeline.phase is Phase.SWING and not v.events.first(EventKind.FAULT, "link_down"):
                 v.faults.link_down(True)
-                loop.call_later(2.5, v.faults.link_down, False)
+            elif not restored and d.pipeline.supervisor.abort is AbortReason.LINK_LOST:
+                failsafe = v.events.first(EventKind.FAILSAFE, "offboard")
+                if failsafe is not None:  # both reacted: the autopilot's failsafe flies, we hold
+                    restored.append(failsafe)
+                    v.faults.link_down(False)
 
         d, code, _trace = await fly(v, cfg, make_runner(tmp_path), tmp_path, on_frame)
-        offboard_lost = v.events.first(EventKind.FAILSAFE, "offboard")
         armed = v.is_armed
     assert code == 1
     assert d.pipeline.supervisor.abort is AbortReason.LINK_LOST
-    assert offboard_lost is not None  # the autopilot's own failsafe acted
+    assert restored  # the autopilot's own failsafe acted before the link came back
     phases = _phases(d)
     assert phases[phases.index(Phase.SWING) :] == [Phase.SWING, Phase.HOLD, Phase.LAND, Phase.IDLE]
     assert not armed

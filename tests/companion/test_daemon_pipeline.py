@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from companion.config import CompanionConfig, ControlMode, config_from_dict
-from companion.estimation import ConfiguredCable, quat_to_rot
+from companion.estimation import quat_to_rot
+from companion.estimator import ConfiguredCable
 from companion.homogenized import PhysicalParams, PolicyRunner, load_artifact
 from companion.pipeline import FlightPipeline, FrameInput, VehicleView
 from companion.setpoints import AttitudeTarget, PositionTarget

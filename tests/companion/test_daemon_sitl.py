@@ -21,11 +21,12 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from companion.config import CompanionConfig, config_from_dict
 from companion.daemon import Daemon
-from companion.estimation import PoliciesCable
+from companion.estimator import PoliciesCable
 from companion.homogenized import PhysicalParams, PolicyLoadError, PolicyRunner, load_artifact
 from companion.logs.framelog import read_framelog
 from companion.supervisor import Phase
 from sitl_mock.clock import ClockConfig, ClockMode
+from sitl_mock.telemetry import DEFAULT_RATES_HZ
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from tests.companion.conftest import first_swing_policy, make_artifact
 
@@ -41,6 +42,9 @@ def lockstep_options(seed: int = 1, lockstep_timeout_s: float = 0.5, **kw: Any) 
         lockstep_first_timeout_s=10.0,
         free_run_max_rtf=5.0,
     )
+    # HEARTBEAT at 10 Hz of simulation time, so that the link-loss threshold (wall time) does not
+    # fire because a loaded machine runs the lockstep vehicle slower than real time.
+    kw.setdefault("telemetry_rates_hz", {**DEFAULT_RATES_HZ, 0: 10.0})
     return VehicleOptions.ephemeral(clock, seed=seed, **kw)
 
 
