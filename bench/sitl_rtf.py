@@ -6,6 +6,7 @@ involved; on a loaded machine the wall figure mostly measures the other jobs):
 
 * ``physics_only_rtf``: :class:`SlungLoadPhysics` plus :class:`CascadedController`
   holding a hover, one step per mocap frame (250 Hz), no I/O (target >= 200x);
+  ``physics_alone_rtf`` the physics without the controller (a fixed hover command);
 * ``vehicle_free_run_rtf``: the whole :class:`MockVehicle` (autopilot, telemetry
   packed and sent, NatNet frames built and encoded), landed and disarmed, in
   LOCKSTEP with no client, so nothing is waited for;
@@ -40,7 +41,7 @@ from sitl_mock.control import CascadedController, Setpoint
 from sitl_mock.events import EventKind
 from sitl_mock.mavlink_io import MavlinkConfig
 from sitl_mock.mocap_link import MocapLinkConfig
-from sitl_mock.physics import SlungLoadPhysics, hover_state
+from sitl_mock.physics import AttitudeCommand, SlungLoadPhysics, hover_state
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
 
@@ -88,6 +89,18 @@ def physics_only(cfg: VehicleConfig, seconds: float) -> tuple[float, float]:
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         state = physics.step(dt, controller.update(state, sp, dt))
+    return n * dt / (time.perf_counter() - t0), n * dt / (time.process_time() - c0)
+
+
+def physics_alone(cfg: VehicleConfig, seconds: float) -> tuple[float, float]:
+    """Wall and CPU RTF of the physics alone under a fixed hover command."""
+    physics = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -1.0)))
+    cmd = AttitudeCommand.level(cfg.hover_thrust_nd)
+    dt = 1.0 / cfg.mocap.rate_hz
+    n = round(seconds / dt)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(n):
+        physics.step(dt, cmd)
     return n * dt / (time.perf_counter() - t0), n * dt / (time.process_time() - c0)
 
 
@@ -184,6 +197,7 @@ def main() -> None:
     args = ap.parse_args()
     cfg = VehicleConfig.default()
     phys, phys_cpu = physics_only(cfg, args.seconds)
+    alone, alone_cpu = physics_alone(cfg, args.seconds)
     free, free_cpu = asyncio.run(vehicle_free_run(args.seconds))
     free_no_mocap, free_no_mocap_cpu = asyncio.run(vehicle_free_run(args.seconds, mocap=False))
     loop = asyncio.run(lockstep_with_client(args.seconds))
@@ -194,6 +208,8 @@ def main() -> None:
         "physics_only_rtf": round(phys, 1),
         "physics_only_cpu_rtf": round(phys_cpu, 1),
         "physics_only_target": 200.0,
+        "physics_alone_rtf": round(alone, 1),
+        "physics_alone_cpu_rtf": round(alone_cpu, 1),
         "vehicle_free_run_rtf": round(free, 1),
         "vehicle_free_run_cpu_rtf": round(free_cpu, 1),
         "vehicle_free_run_no_mocap_rtf": round(free_no_mocap, 1),
