@@ -25,10 +25,12 @@ Reward (normalized units for every variant, so that returns compare). Let d be
 the load's distance to T (units of l) and d_min its running minimum. The first
 swing ends at the first forward-swing peak (the load has swung ahead,
 theta < 0 and theta' < 0, and theta' turns >= 0), or at tau = 10.
-* during the first swing: ``K (d_before - d_after)`` (a potential-based, dense
-  reward): its sum is ``K (d_0 - d_end)``, d_end the distance when the first swing
-  ends, i.e. at the forward peak, where the load should be exactly at T (a
-  first version rewarding only new minima of d learned more slowly);
+* during the first swing: ``K (d_min_before - d_min_after)``: the return is
+  ``K (d_0 - closest approach)``, exactly the evaluation's metric (the shipped
+  policies). Option ``potential_reward``: ``K (d_before - d_after)`` instead,
+  dense, summing to ``K (d_0 - d_end)`` with d_end the distance at the forward
+  peak; one run with it (seed 0) settled better but approached worse (0.19 l
+  against 0.085 l);
 * after it: ``-w dt_tau (|x_nd - D| + |theta| + 0.3 |theta_rate_nd| + 0.3 |x_rate_nd|)``
   (settle at D with the load hanging);
 * always: ``-c dt_tau (u / u_max)^2``.
@@ -102,6 +104,8 @@ class SlungLoadEnvConfig:
     reward_k: float = 10.0
     reward_settle_w: float = 1.0
     reward_effort_c: float = 0.1
+    potential_reward: bool = False
+    """First-swing reward: False ``K (d_min_before - d_min_after)``, True ``K (d_before - d_after)``."""
 
 
 class SlungLoadBatchEnv:
@@ -273,7 +277,11 @@ class SlungLoadBatchEnv:
         z = self.z()
         d = self.load_distance_nd()
         in_first = ~self._over
-        reward = np.where(in_first, c.reward_k * (self._d_prev - d), 0.0)
+        if c.potential_reward:
+            reward = np.where(in_first, c.reward_k * (self._d_prev - d), 0.0)
+        else:
+            reward = np.where(in_first, c.reward_k * (self._dmin - np.minimum(self._dmin, d)),
+                              0.0)
         self._d_prev = d
         self._dmin = np.where(in_first, np.minimum(self._dmin, d), self._dmin)
         settle = (np.abs(z[:, 2] - c.step_nd) + np.abs(z[:, 0]) + 0.3 * np.abs(z[:, 1])

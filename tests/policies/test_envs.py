@@ -72,9 +72,10 @@ def test_force_limit_matches_accel_limit() -> None:
     assert env.action_limit == pytest.approx(0.5 / MASS_RATIO)
 
 
-def test_first_swing_return_is_the_distance_at_the_peak() -> None:
+@pytest.mark.parametrize("potential", [False, True])
+def test_first_swing_return(potential: bool) -> None:
     env = SlungLoadBatchEnv(SlungLoadEnvConfig(n_envs=2, reward_effort_c=0.0,
-                                               reward_settle_w=0.0))
+                                               reward_settle_w=0.0, potential_reward=potential))
     env.reset(np.random.default_rng(0))
     d0 = env.load_distance_nd()[0]
     assert d0 == pytest.approx(math.hypot(TARGET_ND[0], 1.0 - TARGET_ND[1]))
@@ -88,7 +89,8 @@ def test_first_swing_return_is_the_distance_at_the_peak() -> None:
         if was_first:
             d_end = env.load_distance_nd()
     assert env.first_swing_over.all()
-    np.testing.assert_allclose(total, 10.0 * (d0 - d_end), rtol=1e-9)
+    d_ref = d_end if potential else env.closest_approach_nd
+    np.testing.assert_allclose(total, 10.0 * (d0 - d_ref), rtol=1e-9)
     assert env.closest_approach_nd[0] < 0.2 and np.all(env.closest_approach_nd <= d_end)
 
 
