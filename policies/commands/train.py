@@ -91,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.system == "pendulum" and args.plain:
         print("error: --plain is a slung-load baseline", file=sys.stderr)
         return 2
+    commit = _git_commit()  # the code this run imports (recorded now, not after training)
     name = artifact_name(args)
     setup = _setups.make_setup(name, args)
     # SIGTERM or SIGINT (even for a background job, which ignores SIGINT by default) stops
@@ -104,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
                         log_csv=args.out / "train_log.csv", checkpoint_dir=ckpt)
     training: dict[str, Any] = {
         "command": "policies train " + shlex.join(sys.argv[2:] if len(sys.argv) > 2 else []),
-        "seed": args.seed, "git_commit": _git_commit(),
+        "seed": args.seed, "git_commit": commit,
         "wall_time_s": round(result.wall_time_s, 1), "env_steps": result.env_steps,
         "updates": result.updates, "checkpoint_env_step": result.best_env_step,
         "first_success_env_step": result.first_success_env_step,
