@@ -321,23 +321,24 @@ class SlungLoadPhysics:
         vd = self._vd
         self._acc_d = ((vd[0] - v_start[0]) / dt_s, (vd[1] - v_start[1]) / dt_s, (vd[2] - v_start[2]) / dt_s)
         # one array, eight read-only views: cheaper than eight small arrays
-        buf = np.array((*self._pd, *vd, *self._q, *rates, *self._pl, *self._vl, *self._acc_d, *wind))
+        buf = np.fromiter((*self._pd, *vd, *self._q, *rates, *self._pl, *self._vl, *self._acc_d, *wind), np.float64, 25)
         buf.flags.writeable = False
+        # positional (the field order of PhysicsState): cheaper than fourteen keywords
         self._state = PhysicsState(
-            t_s=self._t,
-            drone_pos_ned_m=buf[0:3],
-            drone_vel_ned_m_s=buf[3:6],
-            drone_q_wxyz=buf[6:10],
-            drone_rates_rad_s=buf[10:13],
-            load_pos_ned_m=buf[13:16],
-            load_vel_ned_m_s=buf[16:19],
-            cable_taut=self._taut,
-            thrust_n=self._thrust_n,
-            landed=self._landed,
-            cable_length_m=self._l,
-            cable_tension_n=self._tension_n,
-            drone_acc_ned_m_s2=buf[19:22],
-            wind_ned_m_s=buf[22:25],
+            self._t,
+            buf[0:3],  # drone_pos_ned_m
+            buf[3:6],  # drone_vel_ned_m_s
+            buf[6:10],  # drone_q_wxyz
+            buf[10:13],  # drone_rates_rad_s
+            buf[13:16],  # load_pos_ned_m
+            buf[16:19],  # load_vel_ned_m_s
+            self._taut,
+            self._thrust_n,
+            self._landed,
+            self._l,
+            self._tension_n,
+            buf[19:22],  # drone_acc_ned_m_s2
+            buf[22:25],  # wind_ned_m_s
         )
         return self._state
 
