@@ -157,6 +157,8 @@ class FaultDriver:
         for f in faults:
             if f.kind in PROCESS_KINDS and kill is None:
                 raise ValueError(f"fault {f.kind} needs the companion in its own process (kill callback)")
+            if f.kind == "nan_policy" and runner is None:
+                raise ValueError("fault nan_policy needs the policy runner in this process (not with kill_companion)")
 
     # ------------------------------------------------------------------ per frame
 
