@@ -56,6 +56,8 @@ class Event(enum.Enum):
     """Refusal before take-off (preflight, arming)."""
     DISARMED = "disarmed"
     """The vehicle disarmed while the companion believed it airborne."""
+    REPLAN = "replan"
+    """The cable estimate moved since the start point was computed: compute it again."""
     GAVE_UP = "gave_up"
     """Landing not confirmed in time: the companion stops, the autopilot keeps landing."""
 
@@ -119,6 +121,7 @@ TRANSITIONS: dict[tuple[Phase, Event], Phase] = {
     **{(p, Event.ABORT_LAND): Phase.LAND for p in (*ACTIVE_PHASES, Phase.HOLD)},
     **{(p, Event.DISARMED): Phase.IDLE for p in AIRBORNE_PHASES},
     (Phase.LAND, Event.GAVE_UP): Phase.IDLE,
+    (Phase.SETTLE, Event.REPLAN): Phase.GO_TO_START,
 }
 """The whole phase machine. Anything not listed keeps the phase."""
 

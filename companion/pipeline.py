@@ -13,7 +13,9 @@ explicit position hold where the drone is (zero velocity before it was ever
 seen); take-off, go-to-start and settle follow a velocity-limited reference
 (:func:`companion.setpoints.transfer_accel`) with the swing actively damped on the
 way and at the start; the swing flies the homogenized policy; hold is a
-position-only hold at the supervisor's hold point. Every position target passes
+position-only hold at the supervisor's hold point. While no cable length is known yet
+(the dynamic estimator needs a swing), settle excites the pendulum at its expected
+frequency instead of damping it. Every position target passes
 the geofence clamp and the tilt limit.
 """
 
@@ -55,9 +57,12 @@ from companion.supervisor import (
     SupervisorState,
     supervisor_step,
 )
+from policies.models import G_M_S2
 
 Array = NDArray[np.float64]
 PHASE_INDEX = {p: i for i, p in enumerate(Phase)}
+EXCITE_ACC_M_S2 = 0.4
+"""Amplitude of the swing excitation while no cable length is known (about 2 deg at 0.5 m)."""
 ABORT_INDEX = {r: i for i, r in enumerate(AbortReason)}
 FRAMELOG_COLUMNS = (
     "t_s", "frame", "synthetic", "phase", "abort",
@@ -290,17 +295,19 @@ class FlightPipeline:
         if phase in (Phase.GO_TO_START, Phase.SETTLE):
             ref = self._advance(t)
             assert s.start_ned_m is not None
-            damping = None
-            if est.swing_valid:
-                l = (
-                    est.cable_length_m
-                    if est.cable_length_valid
-                    else self.cfg.vehicle.cable_length_m
-                )
-                damping = swing_damping_accel(
+            extra = None
+            l_cfg = self.cfg.vehicle.cable_length_m
+            if phase is Phase.SETTLE and not est.cable_length_valid:
+                # no cable length yet (the dynamic estimator needs a swing): excite the
+                # pendulum at its expected frequency until the estimate is valid
+                omega = math.sqrt(G_M_S2 / l_cfg)
+                extra = EXCITE_ACC_M_S2 * math.sin(omega * (t - s.phase_since_t_s)) * self.axis_ned
+            elif est.swing_valid:
+                l = est.cable_length_m if est.cable_length_valid else l_cfg
+                extra = swing_damping_accel(
                     est.swing_rate_rad_s, self.axis_ned, l, self.transfer_gains.swing_damping
                 )
-            mem.acc_ned_m_s2 = transfer_accel(ref, s.start_ned_m, self.transfer_gains, damping)
+            mem.acc_ned_m_s2 = transfer_accel(ref, s.start_ned_m, self.transfer_gains, extra)
             return self._position(ref), None
         if phase is Phase.SWING and mem.swing is not None:
             return self._swing(est)

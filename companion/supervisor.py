@@ -109,6 +109,8 @@ class SupervisorParams:
     takeoff_timeout_s: float = 20.0
     transfer_timeout_s: float = 30.0
     land_timeout_s: float = 60.0
+    max_replans: int = 3
+    cable_memory_s: float = 10.0
     g_m_s2: float = G_M_S2
 
     def start_ned_m(self, cable_length_m: float) -> Array:
@@ -154,6 +156,11 @@ class SupervisorState:
     """Locked when the swing starts (the time scale stays constant during the swing)."""
     settled_since_t_s: float = math.nan
     swing_start_t_s: float = math.nan
+    replans: int = 0
+    """Start points computed again because the cable estimate moved."""
+    cable_latched_m: float = math.nan
+    """The last usable cable estimate, and when it was seen."""
+    cable_latched_t_s: float = math.nan
     n_ticks: int = 0
 
 
@@ -196,16 +203,27 @@ def check_validity(
     return None
 
 
-def _cable_for_swing(
-    obs: Observation, p: SupervisorParams
-) -> tuple[float, tuple[AbortReason, str] | None]:
+def _usable_cable(obs: Observation, p: SupervisorParams) -> bool:
     est = obs.estimate
-    if not est.cable_length_valid or obs.cable_confidence < p.min_cable_confidence:
+    return est.cable_length_valid and obs.cable_confidence >= p.min_cable_confidence
+
+
+def _cable_for_swing(
+    s: SupervisorState, obs: Observation, p: SupervisorParams
+) -> tuple[float, tuple[AbortReason, str] | None]:
+    """The length to fly: the current estimate if usable, else the last usable one of the
+    past ``cable_memory_s`` (a swing estimate loses confidence once the swing is damped)."""
+    est = obs.estimate
+    if _usable_cable(obs, p):
+        length = est.cable_length_m
+    elif math.isfinite(s.cable_latched_m) and est.t_s - s.cable_latched_t_s <= p.cable_memory_s:
+        length = s.cable_latched_m
+    else:
         return math.nan, (
             AbortReason.CABLE_UNMEASURED,
             f"cable length not valid (confidence {obs.cable_confidence:.2f} < {p.min_cable_confidence:.2f})",
         )
-    return est.cable_length_m, check_validity(est.cable_length_m, est.mass_ratio, p.validity)
+    return length, check_validity(length, est.mass_ratio, p.validity)
 
 
 def _near(pos: Array, target: Array | None, vel: Array, p: SupervisorParams) -> bool:
@@ -318,6 +336,12 @@ def derive_event(
             return Event.ABORT, AbortReason.TIMEOUT, "take-off"
         return None
     if ph is Phase.GO_TO_START:
+        start = s.start_ned_m
+        if start is not None and not bool(
+            np.all((start >= p.fence_min_ned_m) & (start <= p.fence_max_ned_m))
+        ):
+            detail = f"the start point {np.round(start, 3).tolist()} for l = {s.cable_length_m:.3f} m is outside the fence"
+            return Event.ABORT, AbortReason.GEOFENCE, detail
         if _near(est.drone_pos_ned_m, s.start_ned_m, est.drone_vel_ned_m_s, p):
             return Event.AT_START, None, ""
         if since > p.transfer_timeout_s:
@@ -327,7 +351,13 @@ def derive_event(
         if math.isfinite(s.settled_since_t_s) and t - s.settled_since_t_s >= _settle_dwell_s(
             est, p
         ):
-            _, bad = _cable_for_swing(obs, p)
+            length, bad = _cable_for_swing(s, obs, p)
+            if bad is None and not (abs(length - s.cable_length_m) <= max(0.01, 0.02 * length)):
+                if s.replans >= p.max_replans:
+                    detail = f"cable estimate still moving after {s.replans} new start points"
+                    return Event.ABORT, AbortReason.CABLE_UNMEASURED, detail
+                detail = f"cable {s.cable_length_m:.3f} -> {length:.3f} m: new start point"
+                return Event.REPLAN, None, detail
             if bad is not None:
                 return Event.ABORT, bad[0], bad[1]
             return Event.SETTLED, None, ""
@@ -353,19 +383,24 @@ def _enter(
     s: SupervisorState, phase: Phase, obs: Observation, p: SupervisorParams
 ) -> SupervisorState:
     """State updates on entering ``phase``."""
-    est, t = obs.estimate, obs.estimate.t_s
+    t = obs.estimate.t_s
     s = replace(s, phase=phase, phase_since_t_s=t, settled_since_t_s=math.nan)
     here = s.last_good_pos_ned_m
     if phase is Phase.TAKEOFF and here is not None:
         s = replace(s, takeoff_ned_m=here - np.array([0.0, 0.0, p.takeoff_altitude_m]))
     elif phase is Phase.GO_TO_START:
-        length, bad = _cable_for_swing(obs, p)
+        length, bad = _cable_for_swing(s, obs, p)
+        replans = s.replans + (1 if s.start_ned_m is not None else 0)
         if bad is None:
-            s = replace(s, start_ned_m=p.start_ned_m(length), cable_length_m=length)
-        else:  # no usable length: the start for the configured one; SETTLE refuses to swing
-            s = replace(s, start_ned_m=p.start_ned_m(float(np.mean(p.validity.cable_length_m))))
+            s = replace(
+                s, start_ned_m=p.start_ned_m(length), cable_length_m=length, replans=replans
+            )
+        else:  # no usable length yet: settle here; SETTLE plans again or refuses to swing
+            start = here.copy() if here is not None else s.takeoff_ned_m
+            s = replace(s, start_ned_m=start, cable_length_m=math.nan, replans=replans)
     elif phase is Phase.SWING:
-        s = replace(s, swing_start_t_s=t, cable_length_m=est.cable_length_m)
+        length, _ = _cable_for_swing(s, obs, p)
+        s = replace(s, swing_start_t_s=t, cable_length_m=length)
     elif phase is Phase.HOLD and here is not None:
         s = replace(s, hold_ned_m=here.copy())
     return s
@@ -382,6 +417,9 @@ def supervisor_step(
     if est.drone_valid and est.drone_stale_frames == 0:
         changes["last_good_pos_ned_m"] = est.drone_pos_ned_m.copy()
         changes["last_good_t_s"] = t
+    if _usable_cable(obs, p):
+        changes["cable_latched_m"] = est.cable_length_m
+        changes["cable_latched_t_s"] = t
     if s.phase is Phase.SETTLE:
         ok = _settled(est, p) and _near(
             est.drone_pos_ned_m, s.start_ned_m, est.drone_vel_ned_m_s, p

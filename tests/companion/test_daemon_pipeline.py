@@ -16,7 +16,7 @@ import pytest
 
 from companion.config import CompanionConfig, ControlMode, config_from_dict
 from companion.estimation import quat_to_rot
-from companion.estimator import ConfiguredCable
+from companion.estimator import ConfiguredCable, PoliciesCable
 from companion.homogenized import PhysicalParams, PolicyRunner, load_artifact
 from companion.pipeline import FlightPipeline, FrameInput, VehicleView
 from companion.setpoints import AttitudeTarget, PositionTarget
@@ -216,3 +216,36 @@ def test_deterministic(tmp_path: Path) -> None:
 
 def test_mode_enum_is_used() -> None:
     assert ControlMode("attitude") is ControlMode.ATTITUDE
+
+
+def test_dynamic_cable_source_excites_the_swing_then_flies(tmp_path: Path) -> None:
+    """``cable_length_source: dynamic``: no length until the load swings, so settle excites the
+    swing at the expected frequency, the RLS estimate converges, then the mission flies."""
+    cfg = config_from_dict(
+        {
+            "schema_version": 1,
+            "policy": {"cable_length_source": "dynamic"},
+            "mission": {"hold_s": 0.5},
+        }
+    )
+    pipe = FlightPipeline(cfg, _runner(tmp_path, cfg), PoliciesCable("dynamic", np.zeros(3), 0.5))
+    veh = SimVehicle(0.5, np.random.default_rng(1))
+    phases = []
+    for k in range(int(40.0 / DT)):
+        inp = veh.frame(k)
+        out = pipe.step(inp, veh.view())
+        pipe.finish(inp)
+        ph = out.decision.phase
+        if not phases or phases[-1] is not ph:
+            phases.append(ph)
+        if ph is Phase.PREFLIGHT:
+            pipe.commands.preflight_ok = True
+        elif ph is Phase.ARM:
+            veh.armed = veh.offboard = True
+        elif ph is Phase.LAND:
+            veh.landing = True
+        veh.apply(out.setpoint)
+        if ph is Phase.IDLE:
+            break
+    assert pipe.supervisor.abort is None and Phase.SWING in phases and phases[-1] is Phase.IDLE
+    assert abs(pipe.supervisor.cable_length_m - 0.5) < 0.01  # the swing flew the RLS length

@@ -57,6 +57,7 @@ EXPECTED_TABLE = [
     (Phase.HOLD, Event.DISARMED, Phase.IDLE),
     (Phase.LAND, Event.DISARMED, Phase.IDLE),
     (Phase.LAND, Event.GAVE_UP, Phase.IDLE),
+    (Phase.SETTLE, Event.REPLAN, Phase.GO_TO_START),
 ]
 
 
@@ -411,3 +412,38 @@ def test_check_validity_messages() -> None:
     )
     bad = check_validity(0.5, 0.2, v)
     assert bad is not None and bad[0] is AbortReason.MASS_RATIO_OUT_OF_RANGE
+
+
+def test_settle_plans_a_new_start_when_the_cable_estimate_moved(
+    sup_params: SupervisorParams,
+) -> None:
+    """The start was computed for 0.5 m; the estimate now says 0.8 m: go to the 0.8 m start."""
+    s = in_phase(Phase.SETTLE)
+    s, phases = run(s, sup_params, 0.0, int(2.0 / DT), cable_length_m=0.8)
+    assert Phase.SWING not in phases and phases[-1] is Phase.GO_TO_START
+    assert s.cable_length_m == 0.8 and s.replans == 1
+    np.testing.assert_allclose(s.start_ned_m, sup_params.start_ned_m(0.8))
+    # an estimate that keeps moving is refused after max_replans new start points
+    s = in_phase(Phase.SETTLE, replans=sup_params.max_replans)
+    s, phases = run(s, sup_params, 0.0, int(2.0 / DT), cable_length_m=0.8)
+    assert Phase.HOLD in phases and s.abort is AbortReason.CABLE_UNMEASURED
+
+
+def test_no_cable_yet_settles_in_place_then_plans(sup_params: SupervisorParams) -> None:
+    s = in_phase(Phase.TAKEOFF, start_ned_m=None)
+    here = (0.01, 0.0, -1.49)
+    s, d = supervisor_step(s, obs(0.0, pos=here, cable_valid=False), sup_params)
+    assert d.phase is Phase.GO_TO_START and math.isnan(s.cable_length_m)
+    np.testing.assert_allclose(s.start_ned_m, here)  # no far-away start for a guessed length
+
+
+def test_start_outside_the_fence_is_refused(sup_params: SupervisorParams) -> None:
+    s = in_phase(Phase.TAKEOFF)
+    s, d = supervisor_step(s, obs(0.0, pos=(0.0, 0.0, -1.5), cable_length_m=1.9), sup_params)
+    assert d.phase is Phase.GO_TO_START
+    s, d = supervisor_step(s, obs(0.004, pos=(0.0, 0.0, -1.5), cable_length_m=1.9), sup_params)
+    assert (
+        d.phase is Phase.HOLD
+        and s.abort is AbortReason.GEOFENCE
+        and "outside the fence" in s.abort_detail
+    )
