@@ -130,3 +130,14 @@ def test_a_real_trial_with_a_mocap_dropout_mid_swing(tmp_path: Path) -> None:
     (case,) = fault_campaign(spec).cases
     row = evaluate(case, r)
     assert row.matches and row.logs_ok and row.defined
+
+
+def test_faults_command_refuses_bad_input(tmp_path: Path) -> None:
+    from companion.cli import main
+
+    shipped = str(REPO / "flights" / "faults.yaml")
+    assert main(["faults", shipped]) == 2  # no --sim
+    assert main(["faults", shipped, "--sim", "--only", "no_such_case"]) == 2
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(b"\xff\xfe not utf-8")
+    assert main(["faults", str(bad), "--sim"]) == 2
