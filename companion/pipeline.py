@@ -21,6 +21,7 @@ the geofence clamp and the tilt limit.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -60,6 +61,7 @@ from companion.supervisor import (
 from policies.models import G_M_S2
 
 Array = NDArray[np.float64]
+log = logging.getLogger(__name__)
 PHASE_INDEX = {p: i for i, p in enumerate(Phase)}
 EXCITE_ACC_M_S2 = 0.4
 """Amplitude of the swing excitation while no cable length is known (about 2 deg at 0.5 m)."""
@@ -200,6 +202,16 @@ class FlightPipeline:
         self.attitude = AttitudeParams(
             M_kg=v.drone_mass_kg, m_kg=v.load_mass_kg, hover_thrust_nd=v.hover_thrust_nd
         )
+        policy_target = runner.target_offset_nd
+        if policy_target is not None and not np.allclose(
+            policy_target, cfg.mission.target_offset_nd, atol=1e-6
+        ):
+            log.warning(
+                "mission.target_offset_nd %s differs from the policy's trained target %s: "
+                "the load will not reach mission.target_load_ned_m",
+                cfg.mission.target_offset_nd,
+                policy_target,
+            )
         self.supervisor = SupervisorState()
         self.commands = CommandResults()
         self._mem = _Memory()
