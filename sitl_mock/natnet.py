@@ -379,7 +379,8 @@ class FrameSource:
         layout = self._layouts.get(key)
         if layout is None:
             layout = self._layouts[key] = _FrameLayout.build(self._bodies, key, version)
-        args = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 2**31, *layout.marker_sets_head]
+        args: list[int | float | bytes] = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 2**31]
+        args += layout.marker_sets_head
         for (valid, _pos, _q, pts), head in zip(seen, layout.marker_set_heads, strict=True):
             args += head
             if valid:
