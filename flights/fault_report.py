@@ -3,7 +3,8 @@
 ``flights/faults.yaml`` is an ordinary campaign file (:mod:`flights.spec`) whose
 ``faults`` list holds every case. ``companion faults FILE --sim`` flies each fault
 alone, as its own one-trial campaign named after the case (``companion fly FILE
---sim`` would apply all of them to every trial at once). The expected reaction of
+--sim`` would apply all of them to every trial at once, and refuses this file's mix of
+``nan_policy`` and ``kill_companion``). The expected reaction of
 each case is derived here from the thresholds the trial actually flies with (the
 companion configuration :func:`flights.trial.companion_config` builds, the
 vehicle's PX4 parameters), not typed in:

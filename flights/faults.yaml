@@ -1,6 +1,7 @@
 # Fault campaign (issue 9). A campaign file whose `faults` are the cases: fly each alone with
 #   companion faults flights/faults.yaml --sim --json faults.json --markdown faults.md
-# (one one-trial campaign per fault; `companion fly` would apply all of them to every trial at once).
+# (one one-trial campaign per fault). `companion fly` would apply all of them to every trial at once,
+# which it refuses here: nan_policy needs the daemon in the trial's process, kill_companion a separate one.
 # Each fault fires at the first frame the companion is in `at_phase` (a SIGKILL 1 s into it) and
 # lasts `duration_s` of simulation time (0: to the end); `value` is the packet loss / corruption
 # probability per datagram or the new cable length [m]. The expected reactions are derived from the
