@@ -25,11 +25,13 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import os
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +46,8 @@ from sitl_mock.mocap_link import MocapLinkConfig
 from sitl_mock.physics import AttitudeCommand, SlungLoadPhysics, hover_state
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
+
+ROOT = Path(__file__).resolve().parents[1]
 
 CLIENT = r"""
 import asyncio, json, sys, time
@@ -191,10 +195,99 @@ async def lockstep_with_client(seconds: float) -> dict[str, float]:
         }
 
 
+async def companion_mission(cable_m: float, seed: int, profile: Path | None = None) -> dict[str, Any]:
+    """RTF of a whole mission flown by the real companion daemon (one process, real sockets).
+
+    Composed as :func:`flights.trial.fly_trial` composes a trial: a lockstep
+    :class:`MockVehicle` with the ``ci_smoke`` campaign's vehicle and the zoo's
+    ``slung_load_accel`` artifact run by :class:`companion.daemon.Daemon`. Both
+    share one event loop, so ``time.process_time`` counts the vehicle and the
+    companion together. Per phase (the companion's phase at each frame): simulation
+    seconds per wall second and per CPU second. With ``profile`` a cProfile of the
+    whole mission is written there.
+    """
+    import cProfile
+    import tempfile
+
+    from companion.daemon import Daemon
+    from companion.estimation import PoliciesCable
+    from companion.homogenized import PhysicalParams, load_artifact
+    from flights.spec import load_campaign
+    from flights.trial import TrialJob, companion_config, vehicle_config
+
+    campaign = load_campaign(ROOT / "flights" / "ci_smoke.yaml")
+    job = TrialJob(campaign, 0, cable_m, campaign.load_masses_kg[0], seed)
+    clock = ClockConfig(
+        mode=ClockMode.LOCKSTEP, lockstep_timeout_s=0.5, lockstep_first_timeout_s=20.0, free_run_max_rtf=5.0
+    )
+    options = VehicleOptions.ephemeral(clock, vehicle=vehicle_config(job), seed=seed)
+    # phase -> [frames, wall s, cpu s]
+    spent: dict[str, list[float]] = {}
+    with tempfile.TemporaryDirectory(prefix="homolift-bench-") as tmp:
+        async with MockVehicle.start(options) as v:
+            cfg = companion_config(job, v, Path(tmp))
+            runner = load_artifact(campaign.policy, PhysicalParams(campaign.drone_mass_kg, job.load_kg))
+            cable = PoliciesCable("geometric", np.array(cfg.vehicle.attachment_offset_body_m), cable_m)
+            daemon = Daemon(cfg, runner, cable, run_dir=Path(tmp))
+            last = [time.perf_counter(), time.process_time()]
+
+            def on_frame(_k: int, _state: object) -> None:
+                w, c = time.perf_counter(), time.process_time()
+                row = spent.setdefault(daemon.pipeline.phase.value, [0, 0.0, 0.0])
+                row[0] += 1
+                row[1] += w - last[0]
+                row[2] += c - last[1]
+                last[0], last[1] = w, c
+
+            v.add_frame_listener(on_frame)
+            prof = cProfile.Profile() if profile is not None else None
+            if prof is not None:
+                prof.enable()
+            async with asyncio.timeout(600):
+                code = await daemon.run()
+            if prof is not None:
+                prof.disable()
+                prof.dump_stats(str(profile))
+            dt = v.dt_s
+            truth = v.ground_truth
+            exit_reason = daemon.exit_reason
+    # frames before the companion's first answer wait in the first-peer timeout: not the loop's speed
+    spent.pop("connect", None)
+
+    def rtf(phases: tuple[str, ...]) -> dict[str, float]:
+        rows = [spent[p] for p in phases if p in spent]
+        n = sum(r[0] for r in rows)
+        wall, cpu = sum(r[1] for r in rows), sum(r[2] for r in rows)
+        return {
+            "sim_s": round(n * dt, 2),
+            "rtf": round(n * dt / wall, 1) if wall > 0 else math.nan,
+            "cpu_rtf": round(n * dt / cpu, 1) if cpu > 0 else math.nan,
+            "cpu_us_per_frame": round(cpu / n * 1e6, 1) if n else math.nan,
+        }
+
+    return {
+        "exit_code": code,
+        "exit_reason": exit_reason,
+        "mission": rtf(tuple(spent)),
+        "hover": rtf(("settle", "hold")),
+        "phases": {p: rtf((p,)) for p in spent},
+        "final_drone_pos_ned_m": [round(float(x), 4) for x in truth.drone_pos_ned_m],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="simulation seconds per measurement")
+    ap.add_argument("--companion-only", action="store_true", help="only the mission with the real companion")
+    ap.add_argument("--cable", type=float, default=0.5, help="cable length of the companion mission [m]")
+    ap.add_argument("--seed", type=int, default=11, help="seed of the companion mission")
+    ap.add_argument("--profile", type=Path, default=None, help="write a cProfile of the companion mission here")
     args = ap.parse_args()
+    mission = asyncio.run(companion_mission(args.cable, args.seed, args.profile))
+    if args.companion_only:
+        print(json.dumps({"bench": "sitl_rtf", "companion": mission, "cpus": os.cpu_count(),
+                          "load_average_1min": round(os.getloadavg()[0], 2)}))
+        return
     cfg = VehicleConfig.default()
     phys, phys_cpu = physics_only(cfg, args.seconds)
     alone, alone_cpu = physics_alone(cfg, args.seconds)
@@ -223,6 +316,8 @@ def main() -> None:
         "lockstep_timeouts": loop["timeouts"],
         "lockstep_flew_offboard": loop["flew_offboard"],
         "lockstep_altitude_m": round(loop["altitude_m"], 3),
+        "companion_mission": mission,
+        "companion_target": 20.0,
         "cpus": os.cpu_count(),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }))
