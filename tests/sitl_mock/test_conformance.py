@@ -28,7 +28,9 @@ async def test_mock_passes_conformance() -> None:
     assert set(by_name) == {"heartbeat", "command_ack", "capabilities", "offboard_loss_failsafe"}
     assert 1.0 <= by_name["heartbeat"].measured["rate_hz"] <= 3.0  # 1 Hz of simulation time at 2x
     assert by_name["command_ack"].measured["unknown_command"] == 3
-    assert 1.0 <= by_name["offboard_loss_failsafe"].measured["delay_s"] <= 2.5
+    # vehicle time from the last setpoint stamped by the vehicle to leaving OFFBOARD; the check
+    # itself allows 0.1 s of stamping slack below COM_OF_LOSS_T
+    assert 0.9 <= by_name["offboard_loss_failsafe"].measured["delay_s"] <= 2.5
     assert report.to_dict()["passed"] is True
 
 
