@@ -68,16 +68,31 @@ class OffboardTarget:
     time_boot_ms: int
 
 
-def _group(mask: int, bits: tuple[int, int, int], values: tuple[float, float, float]) -> np.ndarray | Rejection | None:
-    ignored = [bool(mask & b) for b in bits]
-    if all(ignored):
+_Vec3 = tuple[float, float, float]
+_isfinite = math.isfinite
+
+
+def _group(mask: int, bits: tuple[int, int, int], x: float, y: float, z: float) -> _Vec3 | Rejection | None:
+    """One of position / velocity / acceleration: all three axes, none, or a rejection.
+
+    Plain float checks on the three scalars (no numpy array for three numbers):
+    the values, the accepted set and the rejections are those of the array form.
+    """
+    b0, b1, b2 = bits
+    i0, i1, i2 = mask & b0, mask & b1, mask & b2
+    if i0 and i1 and i2:
         return None
-    if any(ignored):
+    if i0 or i1 or i2:
         return Rejection("partial axis mask")
-    arr = np.array(values, dtype=np.float64)
-    if not np.all(np.isfinite(arr)):
+    fx, fy, fz = float(x), float(y), float(z)
+    if not (_isfinite(fx) and _isfinite(fy) and _isfinite(fz)):
         return Rejection("non-finite value")
-    return arr
+    return (fx, fy, fz)
+
+
+_POS_BITS = (MASK_X, MASK_Y, MASK_Z)
+_VEL_BITS = (MASK_VX, MASK_VY, MASK_VZ)
+_ACC_BITS = (MASK_AX, MASK_AY, MASK_AZ)
 
 
 def decode_position_target(msg: Any) -> OffboardTarget | Rejection:
@@ -87,24 +102,25 @@ def decode_position_target(msg: Any) -> OffboardTarget | Rejection:
     mask = int(msg.type_mask)
     if mask & MASK_FORCE:
         return Rejection("force setpoints unsupported")
-    pos = _group(mask, (MASK_X, MASK_Y, MASK_Z), (msg.x, msg.y, msg.z))
-    vel = _group(mask, (MASK_VX, MASK_VY, MASK_VZ), (msg.vx, msg.vy, msg.vz))
-    acc = _group(mask, (MASK_AX, MASK_AY, MASK_AZ), (msg.afx, msg.afy, msg.afz))
-    for part in (pos, vel, acc):
-        if isinstance(part, Rejection):
-            return part
-    assert not isinstance(pos, Rejection) and not isinstance(vel, Rejection)
-    assert not isinstance(acc, Rejection)
+    pos = _group(mask, _POS_BITS, msg.x, msg.y, msg.z)
+    if isinstance(pos, Rejection):
+        return pos
+    vel = _group(mask, _VEL_BITS, msg.vx, msg.vy, msg.vz)
+    if isinstance(vel, Rejection):
+        return vel
+    acc = _group(mask, _ACC_BITS, msg.afx, msg.afy, msg.afz)
+    if isinstance(acc, Rejection):
+        return acc
     if (pos is not None, vel is not None, acc is not None) not in _ALLOWED_GROUPS:
         return Rejection("unsupported position/velocity/acceleration combination")
     yaw: float | None = None
     yaw_rate: float | None = None
     if not mask & MASK_YAW:
-        if not math.isfinite(msg.yaw):
+        if not _isfinite(msg.yaw):
             return Rejection("non-finite yaw")
         yaw = float(msg.yaw)
     elif not mask & MASK_YAW_RATE:
-        if not math.isfinite(msg.yaw_rate):
+        if not _isfinite(msg.yaw_rate):
             return Rejection("non-finite yaw rate")
         yaw_rate = float(msg.yaw_rate)
     sp = Setpoint(pos_ned_m=pos, vel_ned_m_s=vel, acc_ned_m_s2=acc, yaw_rad=yaw)
@@ -144,11 +160,16 @@ class StreamMeter:
     def __init__(self, window_s: float = 1.0, max_samples: int = 1024) -> None:
         self._window_s = window_s
         self._times: deque[float] = deque(maxlen=max_samples)
+        self._is_ordered = True
+        """Arrivals added in time order (the simulation clock): :meth:`rate_hz` counts from the newest."""
         self.count = 0
 
     def add(self, t_s: float) -> None:
         """Record one arrival at time ``t_s``."""
-        self._times.append(t_s)
+        times = self._times
+        if times and t_s < times[-1]:
+            self._is_ordered = False
+        times.append(t_s)
         self.count += 1
 
     @property
@@ -163,7 +184,17 @@ class StreamMeter:
     def rate_hz(self, now_s: float) -> float:
         """Arrivals per second over the trailing window ending at ``now_s``."""
         start = now_s - self._window_s
-        n = sum(1 for t in self._times if start < t <= now_s)
+        if not self._is_ordered:
+            n = sum(1 for t in self._times if start < t <= now_s)
+            return n / self._window_s
+        # In time order the window's samples are the newest ones: count back from the end
+        # (a window's worth, not the whole history); the same count as the full scan.
+        n = 0
+        for t in reversed(self._times):
+            if t <= start:
+                break
+            if t <= now_s:
+                n += 1
         return n / self._window_s
 
     def is_streaming(self, now_s: float, min_rate_hz: float) -> bool:
