@@ -77,7 +77,7 @@ logs:
   dir: logs                   # one sub-folder per run: flight.tlog and the per-frame log
   tlog: true
   framelog: true
-  flush_interval_s: 0.1       # a SIGKILL loses at most this much
+  flush_interval_s: 0.05      # a SIGKILL loses about this much of the frame log at worst
 
 status:                       # JSON snapshots for `companion dashboard`
   enabled: true

@@ -144,3 +144,10 @@ def test_file_errors(tmp_path: Path) -> None:
     top.write_text("- 1\n- 2\n")
     with pytest.raises(ConfigError):
         load_config(top)
+
+
+def test_default_flush_interval_keeps_a_sigkill_loss_under_100_ms() -> None:
+    # a frame row waits up to half the interval in the daemon's queue and up to half in the
+    # writer's block: 0.1 s put the worst case right at the 100 ms bound (103 ms measured once)
+    assert CompanionConfig().logs.flush_interval_s == pytest.approx(0.05)
+    assert load_config(EXAMPLE).logs.flush_interval_s == pytest.approx(0.05)
