@@ -132,8 +132,21 @@ class Autopilot:
         self._idle_cache: tuple[float, AttitudeCommand] | None = None
         self._hold_cache: tuple[guidance.Anchor, Setpoint] | None = None
         self._now_s = 0.0
+        self._fence: geofence.FenceBox | None = None
+        """The GF_* box, rebuilt after a GF_* parameter changes (not per frame)."""
+        params.add_listener(self._on_param)
 
     # ------------------------------------------------------------------ helpers
+
+    def _on_param(self, name: str, _value: float) -> None:
+        if name.startswith("GF_"):
+            self._fence = None
+
+    def _fence_box(self) -> geofence.FenceBox:
+        box = self._fence
+        if box is None:
+            box = self._fence = geofence.FenceBox.from_params(self.params)
+        return box
 
     def _say(self, severity: int, text: str) -> None:
         self.outbox.append((severity, text[:50]))
@@ -327,7 +340,7 @@ class Autopilot:
     def _check_geofence(self, now_s: float, state: VehicleState) -> None:
         if not self.is_armed or state.landed:
             return
-        box = geofence.FenceBox.from_params(self.params)
+        box = self._fence_box()
         pos = np.asarray(state.drone_pos_ned_m)
         if not geofence.is_outside(box, pos, self.home_ned_m):
             self._is_fence_breached = False

@@ -41,7 +41,10 @@ _NAN = float("nan")
 def _vec_or_none(v: Array | tuple[float, ...] | list[float] | None, what: str) -> Array | None:
     if v is None:
         return None
-    if isinstance(v, np.ndarray):
+    if type(v) is tuple and len(v) == 3:  # what the setpoint decoder builds
+        a, b, c = v
+        vals = [float(a), float(b), float(c)]
+    elif isinstance(v, np.ndarray):
         # a float64 (3,) array (what the decoders build) converts as is
         vals = v.tolist() if v.dtype == np.float64 and v.shape == (3,) else np.asarray(v, dtype=np.float64).reshape(-1).tolist()
     else:

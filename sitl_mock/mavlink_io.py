@@ -74,6 +74,38 @@ def setup_signing(mav: mavlink.MAVLink, key: bytes, timestamp: int, accept_unsig
     mav.signing.allow_unsigned_callback = (lambda _mav, _msg_id: True) if accept_unsigned else None
 
 
+_V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header + CRC
+_SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+
+
+def _parse_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Any]:
+    """The messages of one datagram: ``parser.parse_buffer(data)``, faster for the usual datagram.
+
+    A datagram holding exactly one whole MAVLink 2 frame (what every sender
+    here sends) is handed to ``parser.decode`` at once, with the parser's
+    counters and state as ``parse_buffer`` leaves them (a refused frame becomes
+    the same BAD_DATA message); anything else goes through ``parse_buffer``.
+    """
+    n = len(data)
+    if n >= _V2_OVERHEAD and data[0] == mavlink.PROTOCOL_MARKER_V2 and len(parser.buf) == parser.buf_index:
+        flags = data[2]
+        if not flags & ~mavlink.MAVLINK_IFLAG_SIGNED and n == _V2_OVERHEAD + data[1] + (
+            _SIGNATURE_LEN if flags & mavlink.MAVLINK_IFLAG_SIGNED else 0
+        ):
+            parser.have_prefix_error = False
+            parser.expected_length = _V2_OVERHEAD
+            parser.total_bytes_received += n
+            frame = bytearray(data)
+            try:
+                msg = parser.decode(frame)
+            except mavlink.MAVError as reason:
+                parser.total_receive_errors += 1
+                msg = mavlink.MAVLink_bad_data(frame, reason.message)
+            parser.total_packets_received += 1
+            return [msg]
+    return parser.parse_buffer(data) or []
+
+
 class MavlinkEndpoint(asyncio.DatagramProtocol):
     """The vehicle's UDP MAVLink endpoint; see the module docstring.
 
@@ -161,7 +193,7 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
     def _decode(self, data: bytes, addr: Address) -> None:
         parser = self._parser_for(addr)
         try:
-            msgs = parser.parse_buffer(data) or []
+            msgs = _parse_datagram(parser, data)
         except Exception:  # the codec raised on a malformed frame: count it, keep going
             self._log.count("rx.garbage")
             self._parsers.pop(addr, None)
@@ -208,6 +240,11 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
                 self._sendto(payload, addr)
 
     # ------------------------------------------------------------------ send
+
+    @property
+    def has_destination(self) -> bool:
+        """True when :meth:`send` would send somewhere (an open socket and a target or a peer)."""
+        return self._transport is not None and (self.target is not None or self.last_peer is not None)
 
     def destinations(self) -> list[Address]:
         """The configured target and the last peer (once each)."""

@@ -130,7 +130,9 @@ class MavlinkServer:
     def send_telemetry(self, t_s: float) -> None:
         """Send the streams whose interval has elapsed at simulation time ``t_s``."""
         due = self.scheduler.due(t_s)
-        if due:
+        endpoint = self.endpoint
+        # nobody to send to (no target configured, no peer yet): the deadlines move on, nothing is built
+        if due and endpoint is not None and endpoint.has_destination:
             snap = self._snapshot()
             for msg_id in due:
                 self.send(telemetry.STREAM_BUILDERS[msg_id](snap))
