@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,6 +85,13 @@ class Setpoint:
             object.__setattr__(self, "yaw_rad", yaw)
         if self.pos_ned_m is None and self.vel_ned_m_s is None and self.acc_ned_m_s2 is None:
             raise ValueError("a setpoint needs a position, a velocity or an acceleration")
+
+    @classmethod
+    def from_triples(
+        cls, pos_ned_m: Vec3 | None, vel_ned_m_s: Vec3 | None, acc_ned_m_s2: Vec3 | None, yaw_rad: float | None
+    ) -> Setpoint:
+        """A setpoint from plain float triples (what the MAVLink decoder builds), validated as any other."""
+        return cls(cast(Array, pos_ned_m), cast(Array, vel_ned_m_s), cast(Array, acc_ned_m_s2), yaw_rad)
 
 
 def _triple(v: Array | None) -> Vec3:

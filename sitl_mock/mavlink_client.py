@@ -24,6 +24,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 import sitl_mock.protocol_version  # noqa: F401  (decode PROTOCOL_VERSION too)
+from sitl_mock.mavlink_io import parse_datagram
 
 Address = tuple[str, int]
 Predicate = Callable[[Any], bool]
@@ -134,7 +135,7 @@ class MavlinkClient:
 
     def datagram_received(self, data: bytes, addr: Address) -> None:
         try:
-            msgs = self._parser.parse_buffer(data) or []
+            msgs = parse_datagram(self._parser, data)
         except Exception:
             self.counts["garbage"] += 1
             self._parser = mavlink.MAVLink(None)

@@ -78,7 +78,7 @@ _V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header + CRC
 _SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 
 
-def _parse_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Any]:
+def parse_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Any]:
     """The messages of one datagram: ``parser.parse_buffer(data)``, faster for the usual datagram.
 
     A datagram holding exactly one whole MAVLink 2 frame (what every sender
@@ -193,7 +193,7 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
     def _decode(self, data: bytes, addr: Address) -> None:
         parser = self._parser_for(addr)
         try:
-            msgs = _parse_datagram(parser, data)
+            msgs = parse_datagram(parser, data)
         except Exception:  # the codec raised on a malformed frame: count it, keep going
             self._log.count("rx.garbage")
             self._parsers.pop(addr, None)

@@ -123,7 +123,7 @@ def decode_position_target(msg: Any) -> OffboardTarget | Rejection:
         if not _isfinite(msg.yaw_rate):
             return Rejection("non-finite yaw rate")
         yaw_rate = float(msg.yaw_rate)
-    sp = Setpoint(pos_ned_m=pos, vel_ned_m_s=vel, acc_ned_m_s2=acc, yaw_rad=yaw)
+    sp = Setpoint.from_triples(pos, vel, acc, yaw)
     return OffboardTarget(sp, None, yaw_rate, int(msg.time_boot_ms))
 
 
