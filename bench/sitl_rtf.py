@@ -204,7 +204,7 @@ async def companion_mission(cable_m: float, seed: int, profile: Path | None = No
     share one event loop, so ``time.process_time`` counts the vehicle and the
     companion together. Per phase (the companion's phase at each frame): simulation
     seconds per wall second and per CPU second. With ``profile`` a cProfile of the
-    whole mission is written there.
+    whole mission (CPU time) is written there.
     """
     import cProfile
     import tempfile
@@ -240,7 +240,7 @@ async def companion_mission(cable_m: float, seed: int, profile: Path | None = No
                 last[0], last[1] = w, c
 
             v.add_frame_listener(on_frame)
-            prof = cProfile.Profile() if profile is not None else None
+            prof = cProfile.Profile(time.process_time) if profile is not None else None
             if prof is not None:
                 prof.enable()
             async with asyncio.timeout(600):
