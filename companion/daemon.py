@@ -76,6 +76,40 @@ class _StopError(Exception):
     """Raised inside the TaskGroup to end every task."""
 
 
+class AutopilotClockOffset:
+    """The autopilot's clock minus mocap time [s], from the telemetry seen at frame arrivals.
+
+    When a frame arrives, the last telemetry ``time_boot_ms`` is the autopilot's clock at
+    some earlier instant (one telemetry period back, several when messages are lost), so
+    ``telemetry - frame`` is a lower bound of the offset. The estimate is the largest
+    bound over the last ``window_s`` of mocap time (two half-window blocks): one stale
+    sample never makes the autopilot seem ahead of the frames, and a mocap clock that
+    jumps back (a restarted server) starts afresh. ``-inf`` until the first sample.
+    """
+
+    def __init__(self, window_s: float = 1.0) -> None:
+        if not (math.isfinite(window_s) and window_s > 0.0):
+            raise ValueError(f"window_s must be > 0, got {window_s!r}")
+        self.half_window_s = window_s / 2.0
+        self._block_t0_s = -math.inf
+        self._block_max_s = -math.inf
+        self._previous_max_s = -math.inf
+
+    def update(self, mocap_t_s: float, autopilot_t_s: float) -> None:
+        """One frame at mocap time ``mocap_t_s`` with the autopilot's last stamp ``autopilot_t_s``."""
+        t0, half = self._block_t0_s, self.half_window_s
+        if not t0 <= mocap_t_s < t0 + half:  # a new block; the previous one kept if adjacent
+            adjacent = t0 <= mocap_t_s < t0 + 2.0 * half
+            self._previous_max_s = self._block_max_s if adjacent else -math.inf
+            self._block_t0_s, self._block_max_s = mocap_t_s, -math.inf
+        self._block_max_s = max(self._block_max_s, autopilot_t_s - mocap_t_s)
+
+    @property
+    def offset_s(self) -> float:
+        """The estimate (``-inf`` before any sample)."""
+        return max(self._block_max_s, self._previous_max_s)
+
+
 class Daemon:
     """``await Daemon(cfg, runner, cable).run()`` flies one mission and returns an exit code."""
 
@@ -117,7 +151,7 @@ class Daemon:
             "vision": 0,
         }
         self._last_frame: MocapFrame | None = None
-        self._last_frame_vehicle_ms: int | None = None
+        self._autopilot_offset = AutopilotClockOffset()
         self._last_t_s = 0.0
         self._frame_t_s = 0.0
         self._synthetic_t_s = 0.0
@@ -250,7 +284,8 @@ class Daemon:
         self._last_frame = frame
         self._frame_t_s = frame.timestamp_s
         v = self.link.status.value
-        self._last_frame_vehicle_ms = v.local_time_boot_ms if v is not None else None
+        if v is not None and v.local_time_boot_ms > 0:  # stamped telemetry (not MAVSDK's)
+            self._autopilot_offset.update(frame.timestamp_s, v.local_time_boot_ms / 1000.0)
         self._guarded(frame_input(frame), frame.recv_time_s, synthetic=False)
 
     def _guarded(self, inp: FrameInput, arrival_s: float, synthetic: bool) -> None:
@@ -281,10 +316,14 @@ class Daemon:
         while frames flow would shift every later answer by a frame: ticks are rare.
         Before the first frame, one every ``HELLO_PERIOD_S`` (the stream's start, and the
         lockstep hello). After it, only once no frame arrived for ``tick_s`` of local time,
-        and then on the autopilot's clock (telemetry ``time_boot_ms``):
-        the first once it ran ``stale_frames_hold`` periods (at least 0.1 s) past the last
-        frame, then one per two periods it advances; with no fresh telemetry (the link is
-        down too), the same on the local clock.
+        and then on the autopilot's clock (LOCAL_POSITION_NED ``time_boot_ms``, mapped to mocap
+        time by :class:`AutopilotClockOffset`, so that telemetry older than the last frame does
+        not count as time passed): the first once it ran ``stale_frames_hold`` periods (at
+        least 0.1 s) past the last frame, then one per two periods it advances. Without
+        stamped telemetry for ``link.link_lost_after_s`` (the link is down too, or a backend
+        without stamps), the same on the local clock. Telemetry, not the HEARTBEAT, decides:
+        a lockstep vehicle whose heartbeats are lost still tells its clock, and waits for
+        lost answers without its clock advancing.
         """
         assert self.link is not None
         period = self.cfg.mocap.period_s
@@ -300,8 +339,10 @@ class Daemon:
             return None  # frames are still arriving (a backlog is not an outage)
         first_after_s = max(0.1, self.cfg.safety.stale_frames_hold * period)
         v = self.link.status.value
-        if v is not None and self.link.is_link_alive() and self._last_frame_vehicle_ms is not None:
-            since_s = (v.local_time_boot_ms - self._last_frame_vehicle_ms) / 1000.0
+        offset_s = self._autopilot_offset.offset_s
+        fresh = v is not None and now - v.local_position_time_s <= self.cfg.link.link_lost_after_s
+        if v is not None and fresh and math.isfinite(offset_s):
+            since_s = v.local_time_boot_ms / 1000.0 - offset_s - self._frame_t_s
         else:
             since_s = now - self._last_frame.recv_time_s
         t = self._frame_t_s + since_s
