@@ -11,7 +11,7 @@ Document fields (SI units; NaN is sent as null)::
     schema, t_s, phase, abort, abort_detail,
     link: {alive, autopilot, heartbeat_age_s, rx, tx, bad_data, bad_signature}
     vehicle: {armed, mode, landed_state}
-    mocap: {rate_hz, age_s, frames, gaps, lost_frames, malformed}
+    mocap: {rate_hz, age_s, frames, gaps, lost_frames, malformed, duplicates, ignored}
     loop: {p50_s, p99_s, max_s, frames, synthetic_ticks}
     estimate: {drone_pos_ned_m, drone_vel_ned_m_s, swing_rad, swing_across_rad,
                swing_rate_rad_s, cable_length_m, cable_geometric_m, cable_dynamic_m,
@@ -154,6 +154,8 @@ def build_status(
             "gaps": ms.gaps,
             "lost_frames": ms.lost_frames,
             "malformed": ms.malformed,
+            "duplicates": ms.duplicates,
+            "ignored": ms.ignored,
         },
         "loop": {"p50_s": p50, "p99_s": p99, "max_s": pmax, **dict(counters)},
         "policy": {"name": pipeline.runner.manifest.name, "mode": pipeline.cfg.policy.mode.value},

@@ -5,9 +5,10 @@ companion's NatNet client, and the YAML loaders of the companion configuration,
 campaign files, vehicle files and policy manifests: random bytes, mutated valid
 frames and files, and value-mutated YAML documents never raise anything but the
 parser's own clear error, and every input is either accepted or its rejection
-counted. The NatNet client drops two kinds of input without counting them
-(a repeated frame number, a message id it does not handle): the test pins
-exactly those. ``python -m flights.fuzz`` is the long run.
+counted. The NatNet client counts its two quiet drops in its own stats (a repeated
+frame number: ``duplicates``, a message id it does not handle: ``ignored``), which the
+fuzz target's tally does not read: the NatNet test checks those counters itself.
+``python -m flights.fuzz`` is the long run.
 """
 
 from __future__ import annotations
@@ -76,13 +77,18 @@ _natnet = companion_natnet()
 @settings(max_examples=300, deadline=None, database=None, phases=[Phase.generate],
           suppress_health_check=list(HealthCheck))  # fmt: skip
 @given(data=strategies(_natnet))
-def test_natnet_client_counts_all_but_duplicates_and_unhandled_ids(data: bytes) -> None:
+def test_natnet_client_counts_every_input(data: bytes) -> None:
     last = _natnet.subject._last_frame_number
+    before = _natnet.subject.stats
     outcome = _natnet.feed(data)
     assert outcome in (ACCEPTED, REJECTED, UNCOUNTED)
     if outcome != UNCOUNTED:
         return
+    after = _natnet.subject.stats
     message_id, payload = wire.split_message(data)  # a malformed envelope would have been counted
     if message_id in _HANDLED:
         assert message_id == wire.NAT_FRAMEOFDATA
-        assert wire.parse_frame(payload, (4, 1)).frame_number == last  # a duplicate
+        assert wire.parse_frame(payload, (4, 1)).frame_number == last  # a duplicate ...
+        assert (after.duplicates, after.ignored) == (before.duplicates + 1, before.ignored)
+    else:  # ... or an id the client does not handle
+        assert (after.duplicates, after.ignored) == (before.duplicates, before.ignored + 1)

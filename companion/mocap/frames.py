@@ -67,3 +67,7 @@ class MocapStats:
     """Packets that failed to parse (dropped)."""
     stale: int = 0
     """Times the stream went stale (no frame within the staleness timeout)."""
+    duplicates: int = 0
+    """Frames dropped because they repeated the last frame number (a duplicated datagram)."""
+    ignored: int = 0
+    """Well-formed packets dropped because the client does not handle their message id."""

@@ -8,7 +8,9 @@ NAT_FRAMEOFDATA (message 7) is accepted on either socket (Motive 4 unicast answe
 command socket, older servers the data port), parsed on the loop (no blocking receive),
 converted to NED (:mod:`companion.mocap.axes`) and published as a :class:`MocapFrame`
 in ``client.latest``; ``on_frame`` is called synchronously for the lowest latency.
-Frame-number gaps, staleness and malformed packets are counted, never raised.
+Frame-number gaps, staleness, malformed packets, repeated frame numbers and message
+ids the client does not handle are counted, never raised (every datagram is counted
+once: a frame, a malformed packet, a duplicate, an ignored message, or a server reply).
 """
 
 from __future__ import annotations
@@ -135,7 +137,10 @@ class NatNetClient:
         self._command: _Endpoint | None = None
         self._data: _Endpoint | None = None
         self._tasks: list[asyncio.Task[None]] = []
-        self._counts = {"frames": 0, "gaps": 0, "lost_frames": 0, "malformed": 0, "stale": 0}
+        self._counts = {
+            "frames": 0, "gaps": 0, "lost_frames": 0, "malformed": 0, "stale": 0,
+            "duplicates": 0, "ignored": 0,
+        }  # fmt: skip
         self._last_frame_number: int | None = None
         self._is_stale = False
         self._modeldef_requested_s = -math.inf
@@ -304,6 +309,9 @@ class NatNetClient:
                     raise wire.NatNetParseError("NAT_MODELDEF before the NatNet version is known")
                 self.model_defs = wire.parse_model_def(payload, self._version)
                 self._modeldef_event.set()
+            else:
+                self._counts["ignored"] += 1
+                log.debug("NatNet message id %d from %s ignored", message_id, addr)
         except wire.NatNetParseError as exc:
             self._counts["malformed"] += 1
             log.debug("malformed NatNet packet from %s: %s", addr, exc)
@@ -317,7 +325,8 @@ class NatNetClient:
         if last is not None:
             step = raw.frame_number - last
             if step == 0:
-                return  # a duplicate
+                self._counts["duplicates"] += 1
+                return
             if step != 1:
                 self._counts["gaps"] += 1
                 if step > 1:

@@ -253,6 +253,28 @@ async def test_garbage_counted_and_survived(pair: tuple[NatNetClient, FakeMotive
     assert client.stats.malformed == 4 and client.stats.frames == 1
 
 
+async def test_duplicates_and_unhandled_messages_are_counted(
+    pair: tuple[NatNetClient, FakeMotive],
+) -> None:
+    client, server = pair
+    scene = Scene([Body(1, (0.0, 1.0, 0.0))])
+    first = pack_frame(server.version, 20, scene, 0.08)
+    seen: list[MocapFrame] = []
+    client.on_frame = seen.append
+    server.send(first)
+    server.send(first)  # a duplicated datagram: dropped, counted
+    server.send(wire.encode_message(99, b"\x01\x02"))  # an id the client does not handle
+    server.send(wire.encode_message(wire.NAT_KEEPALIVE))
+    server.send(pack_frame(server.version, 21, scene, 0.084))  # same socket: arrives after them
+    async with asyncio.timeout(2.0):
+        while len(seen) < 2:
+            await client.next_frame(1.0)
+    assert [f.frame_number for f in seen] == [20, 21]
+    stats = client.stats
+    assert (stats.frames, stats.duplicates, stats.ignored, stats.malformed) == (2, 1, 2, 0)
+    assert stats.gaps == 0
+
+
 async def test_load_as_marker_set_and_rigid_body_by_id() -> None:
     client, server = await start(
         (4, 1), {3: "quad"}, ["payload"], drone=3, load=None, load_marker_set="payload"
