@@ -81,6 +81,10 @@ class CampaignSpec:
     vehicle: str = "qdrone"
     policy_dir: str | None = None
     """A folder of artifacts to take ``policy`` from instead of the shipped ``policies/zoo``."""
+    start_from: str = "policy"
+    """Where the drone starts: ``policy`` = target minus l times the homogeneous policy's own
+    first-swing point (:mod:`policies.landing`, measured on the nominal model); ``target`` =
+    target minus l times the training target T (the plain and DR baselines always use it)."""
     drone_mass_kg: float = 0.85
     load_masses_kg: tuple[float, ...] = (0.062,)
     setpoint_mode: str = "trajectory"
@@ -201,6 +205,7 @@ def parse_campaign(data: Any, source: str = "<campaign>") -> CampaignSpec:
         schema_version=version,
         vehicle=_str("vehicle", d.get("vehicle", base.vehicle)),
         policy_dir=None if d.get("policy_dir") is None else _str("policy_dir", d["policy_dir"]),
+        start_from=_str("start_from", d.get("start_from", "policy"), ("policy", "target")),
         drone_mass_kg=_num("drone_mass_kg", d.get("drone_mass_kg", base.drone_mass_kg), 0.05, 50.0),
         load_masses_kg=_list("load_masses_kg", d.get("load_masses_kg", list(base.load_masses_kg)), 0.001, 10.0),
         setpoint_mode=_str("setpoint_mode", d.get("setpoint_mode", base.setpoint_mode), ("trajectory", "attitude")),

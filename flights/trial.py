@@ -35,6 +35,8 @@ from flights.faults import FaultDriver, lockstep_timeout_s, log_check, needs_pro
 from flights.metrics import first_swing, forward_swing_angle, target_point
 from flights.results import TrialResult, TrialSeries
 from flights.spec import CampaignSpec
+from policies.landing import first_swing_point
+from policies.runtime import load_policy
 from sitl_mock.clock import ClockConfig, ClockMode
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
@@ -58,12 +60,21 @@ class TrialJob:
     wall_timeout_s: float = 300.0
 
 
-def geometry(c: CampaignSpec, cable_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(axis_ned, target_ned_m, start_ned_m)`` of a trial; NED from the take-off point."""
+def geometry(
+    c: CampaignSpec, cable_m: float, offset_nd: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(axis_ned, target_ned_m, start_ned_m)`` of a trial; NED from the take-off point.
+
+    The start is the target minus ``cable_m`` times ``offset_nd`` (along, down), by default
+    the training target's ``(D + sin a, cos a)``.
+    """
     h = math.radians(c.target.heading_deg)
     axis = np.array([math.cos(h), math.sin(h), 0.0])
     target = np.array([c.target.distance_m * axis[0], c.target.distance_m * axis[1], -c.target.height_m])
-    offset = target_point(np.zeros(3), axis, cable_m, c.target.step_nd, math.radians(c.target.swing_angle_deg))
+    if offset_nd is None:
+        offset = target_point(np.zeros(3), axis, cable_m, c.target.step_nd, math.radians(c.target.swing_angle_deg))
+    else:
+        offset = cable_m * np.array([offset_nd[0] * axis[0], offset_nd[0] * axis[1], offset_nd[1]])
     return axis, target, target - offset
 
 
@@ -88,10 +99,32 @@ def vehicle_config(job: TrialJob) -> VehicleConfig:
     return VehicleConfig.from_mapping(m, source=f"{c.name} trial {job.index}")
 
 
+def start_offset_nd(job: TrialJob) -> tuple[float, float]:
+    """Target minus start, in units of l: (along the axis, down).
+
+    For a homogeneous policy with ``start_from: policy``, the policy's own first-swing point
+    (:func:`policies.landing.first_swing_point`), measured on the nominal model with the
+    vehicle's attitude lag and delay as a first-order lag in scaled time; otherwise the
+    training target ``(D + sin a, cos a)``.
+    """
+    c = job.campaign
+    a = math.radians(c.target.swing_angle_deg)
+    ideal = (c.target.step_nd + math.sin(a), math.cos(a))
+    if c.start_from != "policy":
+        return ideal
+    pol = load_policy(c.policy if c.policy_dir is None else Path(c.policy_dir) / c.policy)
+    if not pol.manifest.homogeneous or pol.manifest.system != "slung-load":
+        return ideal
+    lag_tau = (c.attitude_lag_s + c.attitude_delay_s) * math.sqrt(9.81 / job.cable_m)
+    p = first_swing_point(pol, lag_tau)
+    return (p.along_nd, p.down_nd)
+
+
 def companion_config(job: TrialJob, v: MockVehicle, run_dir: Path) -> CompanionConfig:
     """The companion's configuration for this trial, pointed at the mock's ephemeral ports."""
     c = job.campaign
-    axis, target, _start = geometry(c, job.cable_m)
+    offset_nd = start_offset_nd(job)
+    axis, target, start = geometry(c, job.cable_m, offset_nd)
     host, port = v.mavlink_address
     nhost, nport = v.natnet_command_address
     longest = max(c.cables_m)
@@ -99,8 +132,7 @@ def companion_config(job: TrialJob, v: MockVehicle, run_dir: Path) -> CompanionC
     lo = np.minimum(far_start, target) - 1.5
     hi = np.maximum(np.maximum(far_start, target), 0.0) + 1.5
     hi[2] = 0.5
-    climb = float(c.target.height_m + job.cable_m * math.cos(math.radians(c.target.swing_angle_deg)))
-    a = math.radians(c.target.swing_angle_deg)
+    climb = float(-start[2])
     data: dict[str, Any] = {
         "schema_version": 1,
         "mocap": {"server_address": nhost, "command_port": nport, "data_port": 0, "local_address": "127.0.0.1"},
@@ -115,7 +147,7 @@ def companion_config(job: TrialJob, v: MockVehicle, run_dir: Path) -> CompanionC
         "mission": {
             "swing_axis_ned": [float(axis[0]), float(axis[1]), 0.0],
             "target_load_ned_m": [float(x) for x in target],
-            "target_offset_nd": [c.target.step_nd + math.sin(a), math.cos(a)],
+            "target_offset_nd": list(offset_nd),
             "hold_s": 1.0,
         },
         "safety": {"geofence": {"min_ned_m": [float(x) for x in lo], "max_ned_m": [float(x) for x in hi]}},
@@ -194,7 +226,7 @@ def _score(
     job: TrialJob, rec: _Recorder, daemon: Daemon, log: Any, outcome: str, wall_s: float, reactions: Any = ()
 ) -> TrialResult:
     c = job.campaign
-    axis, target, start = geometry(c, job.cable_m)
+    axis, target, start = geometry(c, job.cable_m, start_offset_nd(job))
     t = np.array(rec.t)
     timings = {ph.value: float(ts) for ts, ph in daemon.phase_history}
     swing_idx = np.flatnonzero(np.array(rec.swing, dtype=bool))
