@@ -218,7 +218,9 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
             self._log.count("rx.messages")
             if self.on_arrival is not None:
                 self.on_arrival(msg)
-            if not self._faults.hold(("rx", msg, addr), self._now_s()):
+            faults = self._faults
+            # no link delay (the usual case): no held item built, no clock read
+            if faults.faults.delay_s <= 0.0 or not faults.hold(("rx", msg, addr), self._now_s()):
                 self._dispatch(msg, addr)
         if good:
             self.last_peer = addr

@@ -304,4 +304,5 @@ class TelemetryScheduler:
 
 def as_tuple3(v: np.ndarray) -> tuple[float, float, float]:
     """A (3,) array to a float tuple."""
-    return (float(v[0]), float(v[1]), float(v[2]))
+    a, b, c = v.tolist()
+    return (float(a), float(b), float(c))

@@ -107,6 +107,7 @@ class MockVehicle:
         self._link_faults = LinkFaultInjector(np.random.default_rng(seeds[1]), steady)
         self._mocap = MocapOutput(cfg, options.mocap, np.random.default_rng(seeds[2]))
         self._pacer: Pacer | None = None
+        self._is_lockstep = options.clock.mode == ClockMode.LOCKSTEP
         uid = random.Random(options.seed).getrandbits(63)
         self.server = MavlinkServer(
             self.autopilot, self.params, self.events, lambda: self.sim_time_s,
@@ -275,13 +276,15 @@ class MockVehicle:
         self.events.add(self.sim_time_s, EventKind.FAULT, tag, text)
 
     def _on_arrival(self, msg: Any) -> None:
-        if msg.get_type() in _SETPOINT_TYPES and self._pacer is not None:
-            self._pacer.setpoint_arrived()
+        pacer = self._pacer
+        if pacer is not None and msg.get_type() in _SETPOINT_TYPES:
+            pacer.setpoint_arrived()
             # The lockstep contract stamps an answer with its frame's time: count answers
             # older than the mocap latency plus two frames (a companion running behind).
-            age_ms = self.sim_time_s * 1000.0 - float(msg.time_boot_ms)
-            if self.options.clock.mode == ClockMode.LOCKSTEP and age_ms > self._stale_answer_ms:
-                self.events.count("setpoint.stale")
+            if self._is_lockstep:
+                age_ms = self._frame * self.dt_s * 1000.0 - float(msg.time_boot_ms)
+                if age_ms > self._stale_answer_ms:
+                    self.events.count("setpoint.stale")
 
     def _on_param(self, name: str, value: float) -> None:
         if self._controller.apply_px4_param(name, value):
@@ -298,7 +301,7 @@ class MockVehicle:
             t_s=now,
             pos_ned_m=telemetry.as_tuple3(s.drone_pos_ned_m),
             vel_ned_m_s=telemetry.as_tuple3(s.drone_vel_ned_m_s),
-            q_wxyz=tuple(float(v) for v in s.drone_q_wxyz),  # type: ignore[arg-type]
+            q_wxyz=tuple(s.drone_q_wxyz.tolist()),
             rates_frd_rad_s=telemetry.as_tuple3(s.drone_rates_rad_s),
             mode=ap.mode,
             is_armed=ap.is_armed,
