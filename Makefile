@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test venv lint bench clean
+.PHONY: demo test ci-flight homogeneity venv lint bench clean
 
 venv: $(STAMP)
 
@@ -18,7 +18,17 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[train,dev]'
 	touch $(STAMP)
 
+# the main job: the paper's 25-trial first-swing campaign against lockstep mock vehicles
 demo: $(STAMP)
+	$(BIN)/companion fly flights/paper_first_swing.yaml --sim --dashboard --jobs 2 \
+		--json out/paper_first_swing.json --report out/report
+
+# three trials, one per paper cable length; fails when a trial fails (.ci/run)
+ci-flight: $(STAMP)
+	$(BIN)/companion fly flights/ci_smoke.yaml --sim --jobs 2 --min-success 1.0 --json out/ci_smoke.json
+
+# the homogeneity demonstration (residuals of Theorems 1 and 2 by simulation, and a figure)
+homogeneity: $(STAMP)
 	$(BIN)/policies demo --plot out/homogeneity.png --json out/homogeneity.json
 
 test: $(STAMP)
