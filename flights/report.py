@@ -74,7 +74,10 @@ def plot_campaign(c: CampaignResult, out_dir: Path, step_nd: float, angle_deg: f
         s = t.series
         assert s is not None
         (line,) = ax.plot(s.load_along_m, -s.load_down_m, label=f"load, l = {t.cable_m:g} m")
-        tx, tz = t.cable_m * (step_nd + math.sin(a)), -t.cable_m * math.cos(a)
+        if math.isfinite(s.target_along_m):
+            tx, tz = s.target_along_m, -s.target_down_m
+        else:
+            tx, tz = t.cable_m * (step_nd + math.sin(a)), -t.cable_m * math.cos(a)
         ax.plot([tx], [tz], "x", color=line.get_color(), ms=10)
         ax.add_patch(plt.Circle((tx, tz), tol, fill=False, ls="--", color=line.get_color()))
     ax.set_xlabel("along the swing axis from the start [m]")

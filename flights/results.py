@@ -38,6 +38,9 @@ class TrialSeries:
     load_down_m: Array
     phi_rad: Array
     u_nd: Array
+    target_along_m: float = float("nan")
+    """The target relative to the same start point (the start is computed from the policy)."""
+    target_down_m: float = float("nan")
 
 
 @dataclass(frozen=True, slots=True)

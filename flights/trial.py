@@ -257,6 +257,8 @@ def _score(
             load_down_m=rel_l[:, 2],
             phi_rad=forward_swing_angle(drone[sl], load[sl], axis),
             u_nd=u,
+            target_along_m=float((target - start)[:2] @ axis[:2]),
+            target_down_m=float((target - start)[2]),
         )
     success = bool(math.isfinite(error) and error <= c.target.tolerance_m and outcome == "landed")
     return TrialResult(
