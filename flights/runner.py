@@ -58,8 +58,16 @@ def _worker(slot: int, jobs: Any, results: Any, status_port: int | None) -> None
     console = logging.NullHandler() if status_port is not None else logging.StreamHandler()
     console.setLevel(logging.WARNING)
     root.addHandler(console)
+    import os
+
+    parent = os.getppid()
     while True:
-        job = jobs.get()
+        try:
+            job = jobs.get(timeout=1.0)
+        except queue.Empty:
+            if os.getppid() != parent:  # the campaign process is gone: nobody reads results
+                return
+            continue
         if job is STOP:
             return
         if status_port is not None:
