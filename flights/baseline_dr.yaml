@@ -4,6 +4,8 @@ name: baseline_dr
 description: Domain-randomised policy (l ~ U[0.3, 1.0] m in training) on the paper's trials.
 policy: slung_load_dr
 setpoint_mode: trajectory
+# simulation only: flown on cables outside the range it was trained on, to measure how it fails
+fly_outside_validity: true
 vehicle: qdrone
 drone_mass_kg: 0.85
 load_masses_kg: [0.062]

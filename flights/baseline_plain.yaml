@@ -4,6 +4,8 @@ name: baseline_plain
 description: Plain policy (physical coordinates, trained at l = 0.5 m, no transformation) on the paper's trials.
 policy: slung_load_plain
 setpoint_mode: trajectory
+# simulation only: flown on cables outside the range it was trained on, to measure how it fails
+fly_outside_validity: true
 vehicle: qdrone
 drone_mass_kg: 0.85
 load_masses_kg: [0.062]

@@ -81,6 +81,9 @@ class CampaignSpec:
     vehicle: str = "qdrone"
     policy_dir: str | None = None
     """A folder of artifacts to take ``policy`` from instead of the shipped ``policies/zoo``."""
+    fly_outside_validity: bool = False
+    """Simulation only: fly the policy even where its manifest's validity range excludes the
+    trial (a baseline trained at one cable length, flown on others to measure how it fails)."""
     start_from: str = "policy"
     """Where the drone starts: ``policy`` = target minus l times the homogeneous policy's own
     first-swing point (:mod:`policies.landing`, measured on the nominal model); ``target`` =
@@ -127,6 +130,12 @@ def _str(path: str, v: Any, choices: tuple[str, ...] | None = None) -> str:
         raise SpecError(f"{path}: expected a non-empty string, got {v!r}")
     if choices is not None and v not in choices:
         raise SpecError(f"{path}: {v!r} is not one of {', '.join(choices)}")
+    return v
+
+
+def _bool(path: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise SpecError(f"{path}: expected true or false, got {v!r}")
     return v
 
 
@@ -206,6 +215,7 @@ def parse_campaign(data: Any, source: str = "<campaign>") -> CampaignSpec:
         vehicle=_str("vehicle", d.get("vehicle", base.vehicle)),
         policy_dir=None if d.get("policy_dir") is None else _str("policy_dir", d["policy_dir"]),
         start_from=_str("start_from", d.get("start_from", "policy"), ("policy", "target")),
+        fly_outside_validity=_bool("fly_outside_validity", d.get("fly_outside_validity", False)),
         drone_mass_kg=_num("drone_mass_kg", d.get("drone_mass_kg", base.drone_mass_kg), 0.05, 50.0),
         load_masses_kg=_list("load_masses_kg", d.get("load_masses_kg", list(base.load_masses_kg)), 0.001, 10.0),
         setpoint_mode=_str("setpoint_mode", d.get("setpoint_mode", base.setpoint_mode), ("trajectory", "attitude")),

@@ -14,6 +14,7 @@ mock through real sockets, and the policy is the zoo artifact.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import math
 import os
 import time
@@ -28,7 +29,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from companion.config import CompanionConfig, config_from_dict
 from companion.daemon import Daemon
 from companion.estimation import PoliciesCable
-from companion.homogenized import PhysicalParams, load_artifact
+from companion.homogenized import PhysicalParams, PolicyRunner, load_artifact
 from companion.logs.framelog import read_framelog
 from companion.supervisor import Phase
 from flights.faults import FaultDriver, lockstep_timeout_s, log_check, needs_process
@@ -189,6 +190,11 @@ async def fly_trial(job: TrialJob) -> TrialResult:
             cfg = companion_config(job, v, run_dir)
             zoo = None if c.policy_dir is None else Path(c.policy_dir)
             runner = load_artifact(c.policy, PhysicalParams(c.drone_mass_kg, job.load_kg), zoo=zoo)
+            if c.fly_outside_validity:  # a baseline flown where it was not trained, on purpose
+                wide = {"cable_length_m": (0.05, 20.0), "mass_ratio": (0.0, 1.0)}
+                runner = PolicyRunner(
+                    dataclasses.replace(runner.manifest, validity=wide), runner.act, runner.physical
+                )
             cable = PoliciesCable("geometric", np.array(cfg.vehicle.attachment_offset_body_m), job.cable_m)
             daemon = Daemon(cfg, runner, cable, run_dir=run_dir)
             rec = _Recorder([], [], [], [])
