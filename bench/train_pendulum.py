@@ -60,9 +60,12 @@ def run_ours(seed: int, max_s: float) -> dict[str, Any]:
                               "--no-progress", "--steps", "2000000"])
     setup = _train_setups.make_setup("pendulum", args)
     t0 = time.perf_counter()
+    best: dict[str, float] = {"swingups": 0.0, "score": -math.inf}
 
     def evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
         res = _evaluate(act)
+        best["swingups"] = max(best["swingups"], res.info["swingups"])
+        best["score"] = max(best["score"], res.score)
         if time.perf_counter() - t0 > max_s and not res.success:
             raise TimeoutError
         return res
@@ -71,7 +74,8 @@ def run_ours(seed: int, max_s: float) -> dict[str, Any]:
     try:
         res = ddpg.train(setup.env, cfg, evaluate=evaluate)
     except TimeoutError:
-        return {"success": False, "wall_s": round(time.perf_counter() - t0, 1)}
+        return {"success": False, "wall_s": round(time.perf_counter() - t0, 1),
+                "best_swingups_of_6": best["swingups"], "best_score": round(best["score"], 2)}
     return {"success": res.first_success_env_step is not None,
             "wall_s": res.first_success_wall_s, "env_steps": res.first_success_env_step,
             "updates": res.updates}
@@ -98,6 +102,7 @@ def run_sb3(seed: int, max_s: float) -> dict[str, Any]:
                      action_noise=NormalActionNoise(np.zeros(1), np.full(1, math.sqrt(0.6))),
                      policy_kwargs={"net_arch": [400, 300]}, verbose=0)
     found: dict[str, Any] = {}
+    best: dict[str, float] = {"swingups": 0.0, "score": -math.inf}
     t0 = time.perf_counter()
 
     class Check(BaseCallback):
@@ -111,14 +116,19 @@ def run_sb3(seed: int, max_s: float) -> dict[str, Any]:
                     a = model.actor(torch.as_tensor(obs, dtype=torch.float32))
                 return model.policy.unscale_action(a.numpy()).astype(np.float64)
 
-            if _evaluate(act).success:
+            res = _evaluate(act)
+            best["swingups"] = max(best["swingups"], res.info["swingups"])
+            best["score"] = max(best["score"], res.score)
+            if res.success:
                 found.update(wall_s=round(time.perf_counter() - t0, 1), env_steps=n, updates=n)
                 return False
             return time.perf_counter() - t0 < max_s
 
     model.learn(total_timesteps=2_000_000, callback=Check())
     if not found:
-        return {"success": False, "wall_s": round(time.perf_counter() - t0, 1)}
+        return {"success": False, "wall_s": round(time.perf_counter() - t0, 1),
+                "env_steps": int(model.num_timesteps), "best_swingups_of_6": best["swingups"],
+                "best_score": round(best["score"], 2)}
     return {"success": True, **found}
 
 
