@@ -149,6 +149,7 @@ class Daemon:
             "control_errors": 0,
             "send_errors": 0,
             "vision": 0,
+            "policy_faults": 0,
         }
         self._last_frame: MocapFrame | None = None
         self._autopilot_offset = AutopilotClockOffset()
@@ -372,6 +373,8 @@ class Daemon:
             self.counters["frames"] += 1
             self.latencies_s.append(compute_s)
             self.latency_phases.append(out.decision.phase)
+        if out.policy_fault:  # counted and logged by the pipeline; the supervisor aborts
+            self.counters["policy_faults"] += 1
         self._rows.append((out, inp.frame_number, synthetic, compute_s))
         if out.decision.phase is not before:
             self.phase_history.append((out.t_s, out.decision.phase))

@@ -78,6 +78,9 @@ class PolicyCommand:
     sampled: bool
     """A new sample was taken at this frame."""
     sample_index: int
+    fault: str = ""
+    """Why this frame's sample was refused: a non-finite observation or action ('' = none).
+    The action is then 0 (never a NaN towards the vehicle); the supervisor aborts the swing."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -238,17 +241,27 @@ class PolicyRunner:
         skips to the latest instant. The held action is re-mapped at every frame:
         for a force-action policy the drone acceleration ``x''`` of ``eq:qq1``/
         ``eq:qq2`` under ``F = m g u_nd`` depends on the current swing state.
+        A non-finite observation never reaches the network and a non-finite action is
+        never flown: the sample's action is 0 and :attr:`PolicyCommand.fault` says why.
         """
         t = est.t_s
         l = state.cable_length_m
         k_now = math.floor((t - state.t0_s + _SAMPLE_EPS_S) / state.period_s)
         sampled = k_now >= state.next_index
+        fault = ""
         if sampled:
             obs = self.observe(est, state, axis_ned, target_offset_m)
-            # a non-finite observation never reaches the network
-            u_nd = float(self.act(obs)[0]) if np.all(np.isfinite(obs)) else 0.0
-            lim = self.manifest.action_limit_nd
-            u_nd = min(max(u_nd, -lim), lim) if math.isfinite(u_nd) else 0.0
+            u_nd = 0.0
+            if not np.all(np.isfinite(obs)):
+                fault = f"non-finite observation {np.round(obs, 4).tolist()}"
+            else:
+                u_raw = float(self.act(obs)[0])
+                if math.isfinite(u_raw):
+                    lim = self.manifest.action_limit_nd
+                    u_nd = min(max(u_raw, -lim), lim)
+                else:
+                    z = np.round(obs, 4).tolist()
+                    fault = f"non-finite action {u_raw} for the observation {z}"
             state = SwingState(
                 state.t0_s,
                 state.origin_ned_m,
@@ -268,6 +281,7 @@ class PolicyRunner:
             force_n=cmd[1],
             sampled=sampled,
             sample_index=state.next_index - 1,
+            fault=fault,
         )
 
     def command(self, u_nd: float, est: Estimate, cable_length_m: float) -> tuple[float, float]:

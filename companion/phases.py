@@ -60,6 +60,8 @@ class Event(enum.Enum):
     """The cable estimate moved since the start point was computed: compute it again."""
     GAVE_UP = "gave_up"
     """Landing not confirmed in time: the companion stops, the autopilot keeps landing."""
+    POLICY_FAULT = "policy_fault"
+    """The policy produced a non-finite action (or was given a non-finite observation)."""
 
 
 class AbortReason(enum.Enum):
@@ -80,6 +82,7 @@ class AbortReason(enum.Enum):
     PREFLIGHT_FAILED = "preflight_failed"
     ARM_FAILED = "arm_failed"
     TIMEOUT = "timeout"
+    POLICY_FAULT = "policy_fault"
 
     @property
     def message(self) -> str:
@@ -103,6 +106,7 @@ _MESSAGES: dict[AbortReason, str] = {
     AbortReason.PREFLIGHT_FAILED: "preflight checks failed: not arming",
     AbortReason.ARM_FAILED: "arming or the switch to OFFBOARD failed",
     AbortReason.TIMEOUT: "a phase took too long",
+    AbortReason.POLICY_FAULT: "the policy produced a non-finite action: holding, then landing",
 }
 
 
@@ -122,6 +126,7 @@ TRANSITIONS: dict[tuple[Phase, Event], Phase] = {
     **{(p, Event.DISARMED): Phase.IDLE for p in AIRBORNE_PHASES},
     (Phase.LAND, Event.GAVE_UP): Phase.IDLE,
     (Phase.SETTLE, Event.REPLAN): Phase.GO_TO_START,
+    (Phase.SWING, Event.POLICY_FAULT): Phase.HOLD,
 }
 """The whole phase machine. Anything not listed keeps the phase."""
 

@@ -16,7 +16,10 @@ way and at the start; the swing flies the homogenized policy; hold is a
 position-only hold at the supervisor's hold point. While no cable length is known yet
 (the dynamic estimator needs a swing), settle excites the pendulum at its expected
 frequency instead of damping it. Every position target passes
-the geofence clamp and the tilt limit.
+the geofence clamp and the tilt limit. During the swing the policy is sampled before
+the supervisor's tick: a non-finite action or observation is never flown (counted in
+:attr:`FlightPipeline.policy_faults`, logged, :attr:`StepOutput.policy_fault`) and the
+supervisor aborts the swing at that tick (``POLICY_FAULT``: hold, then land).
 """
 
 from __future__ import annotations
@@ -123,6 +126,8 @@ class StepOutput:
     decision: Decision
     estimate: Estimate
     policy: PolicyCommand | None
+    policy_fault: str = ""
+    """The policy's sample at this frame was refused (non-finite): why ('' = none)."""
 
 
 def yaw_of(q_wxyz: Array) -> float:
@@ -215,6 +220,9 @@ class FlightPipeline:
         self.supervisor = SupervisorState()
         self.commands = CommandResults()
         self._mem = _Memory()
+        self.policy_faults = 0
+        """Policy samples refused because the action or the observation was not finite."""
+        self._policy_fault_pending = ""
 
     @property
     def phase(self) -> Phase:
@@ -233,6 +241,13 @@ class FlightPipeline:
         est = self.estimator.update(
             inp.t_s, inp.drone_pos_ned_m, inp.drone_q_wxyz, inp.load_pos_ned_m
         )
+        # the swing's policy is sampled before the supervisor, which aborts at this very tick
+        # when the sample is not finite (POLICY_FAULT: hold, then land)
+        sample = None
+        if self.supervisor.phase is Phase.SWING and self._mem.swing is not None:
+            sample = self._sample_policy(est)
+        fault = self._policy_fault_pending or (sample[1].fault if sample is not None else "")
+        self._policy_fault_pending = ""
         c = self.commands
         obs = Observation(
             estimate=est,
@@ -245,11 +260,14 @@ class FlightPipeline:
             arm_failed=c.arm_failed,
             stop_requested=c.stop_requested,
             cable_confidence=self.estimator.last_cable.confidence,
+            policy_fault=fault,
         )
         self.supervisor, decision = supervisor_step(self.supervisor, obs, self.params)
         if decision.entered:
             self._on_enter(decision.phase, est)
-        setpoint, policy = self._setpoint(est)
+        setpoint, policy = self._setpoint(est, sample)
+        # this frame's sample: taken before the supervisor, or (the swing's first) after it
+        taken = sample[1] if sample is not None else policy
         return StepOutput(
             t_s=inp.t_s,
             time_boot_ms=max(0, round(inp.t_s * 1000.0)) & 0xFFFFFFFF,
@@ -257,7 +275,20 @@ class FlightPipeline:
             decision=decision,
             estimate=est,
             policy=policy,
+            policy_fault=taken.fault if taken is not None else "",
         )
+
+    def _sample_policy(self, est: Estimate) -> tuple[SwingState, PolicyCommand]:
+        """The policy at this frame (a sample when one is due); a refused sample counted, logged."""
+        mem, s = self._mem, self.supervisor
+        assert mem.swing is not None and s.start_ned_m is not None
+        offset = self.params.target_load_ned_m - s.start_ned_m
+        target_m = (float(np.dot(offset, self.axis_ned)), float(offset[2]))
+        state, cmd = self.runner.step(mem.swing, est, self.axis_ned, target_m)
+        if cmd.fault:
+            self.policy_faults += 1
+            log.error("policy %s at t = %.3f s: %s", self.runner.manifest.name, est.t_s, cmd.fault)
+        return state, cmd
 
     # ---------------------------------------------------------------- phases
 
@@ -290,7 +321,9 @@ class FlightPipeline:
         mem.ref = reference_step(mem.ref, mem.acc_ned_m_s2, t_s)
         return mem.ref
 
-    def _setpoint(self, est: Estimate) -> tuple[Setpoint, PolicyCommand | None]:
+    def _setpoint(
+        self, est: Estimate, sample: tuple[SwingState, PolicyCommand] | None = None
+    ) -> tuple[Setpoint, PolicyCommand | None]:
         phase, mem, s = self.supervisor.phase, self._mem, self.supervisor
         t = est.t_s
         if (
@@ -322,7 +355,7 @@ class FlightPipeline:
             mem.acc_ned_m_s2 = transfer_accel(ref, s.start_ned_m, self.transfer_gains, extra)
             return self._position(ref), None
         if phase is Phase.SWING and mem.swing is not None:
-            return self._swing(est)
+            return self._swing(est, sample)
         if phase is Phase.HOLD and mem.ref is not None:
             return hold_setpoint(mem.ref.pos_ned_m, mem.yaw_rad, self.limits), None
         here = self._here(est)
@@ -334,13 +367,18 @@ class FlightPipeline:
         sp = trajectory_setpoint(ref, self._mem.acc_ned_m_s2, self._mem.yaw_rad)
         return limit_position_target(sp, self.limits)
 
-    def _swing(self, est: Estimate) -> tuple[Setpoint, PolicyCommand]:
+    def _swing(
+        self, est: Estimate, sample: tuple[SwingState, PolicyCommand] | None
+    ) -> tuple[Setpoint, PolicyCommand]:
         mem, s = self._mem, self.supervisor
-        assert mem.swing is not None and s.start_ned_m is not None
-        offset = self.params.target_load_ned_m - s.start_ned_m
-        target_m = (float(np.dot(offset, self.axis_ned)), float(offset[2]))
-        mem.swing, cmd = self.runner.step(mem.swing, est, self.axis_ned, target_m)
+        assert s.start_ned_m is not None
+        mem.swing, cmd = sample if sample is not None else self._sample_policy(est)
         mem.last_policy = cmd
+        if cmd.fault:  # the swing's first sample: hold here now, the supervisor aborts next tick
+            self._policy_fault_pending = cmd.fault
+            here = self._here(est)
+            if here is not None:
+                return hold_setpoint(here, mem.yaw_rad, self.limits), cmd
         ref = self._advance(est.t_s)
         acc = swing_reference_accel(cmd.accel_m_s2, self.axis_ned, ref, s.start_ned_m)
         mem.acc_ned_m_s2 = acc

@@ -12,7 +12,8 @@ Document fields (SI units; NaN is sent as null)::
     link: {alive, autopilot, heartbeat_age_s, rx, tx, bad_data, bad_signature}
     vehicle: {armed, mode, landed_state}
     mocap: {rate_hz, age_s, frames, gaps, lost_frames, malformed, duplicates, ignored}
-    loop: {p50_s, p99_s, max_s, frames, synthetic_ticks}
+    loop: {p50_s, p99_s, max_s, frames, synthetic_ticks, control_errors, send_errors,
+           vision, policy_faults}
     estimate: {drone_pos_ned_m, drone_vel_ned_m_s, swing_rad, swing_across_rad,
                swing_rate_rad_s, cable_length_m, cable_geometric_m, cable_dynamic_m,
                cable_valid, mass_ratio, tilt_rad}

@@ -23,7 +23,9 @@ Failsafes (each an :class:`AbortReason` with a readable message):
 * tilt beyond ``safety.tilt_max_deg`` + 10 deg or the drone outside the geofence: hold;
 * the vehicle leaving OFFBOARD on its own (its failsafe, a pilot): hold without
   fighting it, then land; disarmed in flight: idle;
-* SIGINT/SIGTERM (``Observation.stop_requested``): hold, then land.
+* SIGINT/SIGTERM (``Observation.stop_requested``): hold, then land;
+* the policy's action (or its observation) not finite during the swing
+  (``Observation.policy_fault``): hold on the current position, then land.
 
 The vocabulary (:class:`Phase`, :class:`Event`, :class:`AbortReason`, :data:`TRANSITIONS`)
 lives in :mod:`companion.phases` and is re-exported here.
@@ -137,6 +139,9 @@ class Observation:
     arm_failed: bool = False
     stop_requested: bool = False
     cable_confidence: float = 1.0
+    policy_fault: str = ""
+    """Why the policy's sample at this tick was refused (non-finite action or observation;
+    '' = none), from :attr:`companion.homogenized.PolicyCommand.fault`."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -284,6 +289,9 @@ def derive_event(
     # -- link
     if not obs.link_up and ph in ACTIVE_PHASES:
         return Event.ABORT, AbortReason.LINK_LOST, ""
+    # -- the policy's output
+    if obs.policy_fault and ph is Phase.SWING:
+        return Event.POLICY_FAULT, AbortReason.POLICY_FAULT, obs.policy_fault
     if ph in ACTIVE_PHASES and est.drone_valid and est.drone_stale_frames == 0:
         if est.tilt_rad > p.tilt_breach_rad:
             return Event.ABORT, AbortReason.TILT_LIMIT, f"tilt {math.degrees(est.tilt_rad):.1f} deg"

@@ -19,8 +19,12 @@ vehicle's PX4 parameters), not typed in:
   vehicle's ``offboard`` failsafe once it outlasts ``COM_OF_LOSS_T``;
 * packet loss ``p``: none, or ``link_lost`` too when ``p`` makes every HEARTBEAT
   of a ``link_lost_after_s`` window likely enough to be lost during the trial;
-* corrupted bytes, a NaN policy, a cable change inside the policy's validity: none
-  (counted rejections, the action replaced by 0, the measured length flown);
+* corrupted bytes, a cable change inside the policy's validity: none (counted
+  rejections, the measured length flown);
+* a NaN policy: ``policy_fault`` (the swing aborted: hold, then land) when the swing
+  samples the policy while the fault is on: from the swing, or from an earlier active
+  phase to the end of the trial, for at least one sample period (``dt_tau sqrt(l/g)``)
+  or to the end; either outcome when it may end before a sample; none from hold or land;
 * SIGKILL of the companion: the vehicle's ``offboard`` failsafe.
 
 A case's row: expected, observed (the supervisor's first abort after the fault,
@@ -45,6 +49,7 @@ from flights.fault_process import failsafe_in_time
 from flights.faults import logs_survived
 from flights.results import TrialResult
 from flights.spec import CampaignSpec, FaultSpec, load_campaign
+from policies.models import G_M_S2
 
 ACTIVE_PHASES = ("takeoff", "go_to_start", "settle", "swing")
 VISION_LOSS_S = 0.5
@@ -86,15 +91,21 @@ def _thresholds(spec: CampaignSpec) -> SimpleNamespace:
     cfg = companion_config(job, where, Path("."))  # type: ignore[arg-type]
     params = ParamStore(dict(px4_params(vehicle_config(job))))
     zoo = Path(spec.policy_dir) if spec.policy_dir else Path(__file__).resolve().parents[1] / "policies" / "zoo"
+    sample_s = math.nan
     try:
-        validity = tuple(load_manifest(zoo / spec.policy).validity.get("cable_length_m", (0.0, math.inf)))
+        manifest = load_manifest(zoo / spec.policy)
+        validity = tuple(manifest.validity.get("cable_length_m", (0.0, math.inf)))
+        if manifest.homogeneous:
+            sample_s = manifest.dt_tau * math.sqrt(spec.cables_m[0] / G_M_S2)
+        elif manifest.sample_period_s is not None:
+            sample_s = manifest.sample_period_s
     except ManifestError:
         validity = (0.0, math.inf)
     return SimpleNamespace(
         stale_s=cfg.safety.stale_frames_hold / cfg.mocap.rate_hz, stale_land_s=cfg.safety.stale_s_land,
         hold_s=cfg.mission.hold_s, link_lost_s=cfg.link.link_lost_after_s, heartbeat_hz=cfg.link.heartbeat_hz,
         of_loss_s=float(params["COM_OF_LOSS_T"]), has_gps=params.get_int("SYS_HAS_GPS") == 1,
-        max_trial_s=spec.max_trial_s, cable_validity=validity,
+        max_trial_s=spec.max_trial_s, cable_validity=validity, policy_sample_s=sample_s,
     )  # fmt: skip
 
 
@@ -126,6 +137,11 @@ def expected(f: FaultSpec, spec: CampaignSpec) -> tuple[tuple[str, ...], tuple[s
         return ("none",) if lo <= f.value <= hi else ("cable_out_of_range",), ("none",)
     if kind == "kill_companion":
         return ("none",), ("offboard",)
+    if kind == "nan_policy":
+        if f.at_s is None and phase not in ACTIVE_PHASES:
+            return ("none",), ("none",)
+        sampled = f.at_s is None and (d == 0.0 or (phase == "swing" and d >= th.policy_sample_s))
+        return (("policy_fault",) if sampled else ("none", "policy_fault")), ("none",)
     return ("none",), ("none",)
 
 
@@ -213,7 +229,7 @@ def evaluate(case: FaultCase, trial: TrialResult) -> CaseRow:
     phases = " > ".join(r["phases_after"])
     detail = f"{trial.outcome}; phases {phases}"
     if r["kind"] == "nan_policy":
-        detail += f"; {r['policy_nan_outputs']} NaN actions replaced"
+        detail += f"; {r['policy_nan_outputs']} NaN actions from the policy"
     if "loss_window_s" in x:
         detail += (f"; log loss window {1000 * x['frame_loss_window_s']:.0f} ms (frames), "
                    f"{1000 * x['tlog_loss_window_s']:.0f} ms (tlog)")  # fmt: skip

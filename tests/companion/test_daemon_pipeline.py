@@ -249,3 +249,30 @@ def test_dynamic_cable_source_excites_the_swing_then_flies(tmp_path: Path) -> No
             break
     assert pipe.supervisor.abort is None and Phase.SWING in phases and phases[-1] is Phase.IDLE
     assert abs(pipe.supervisor.cable_length_m - 0.5) < 0.01  # the swing flew the RLS length
+
+
+@pytest.mark.parametrize("nan_after", [0, 10], ids=["first-sample", "mid-swing"])
+def test_nan_policy_aborts_the_swing_holds_then_lands(tmp_path: Path, nan_after: int) -> None:
+    cfg = config_from_dict({"schema_version": 1, "mission": {"hold_s": 0.5}})
+    runner = _runner(tmp_path, cfg)
+    inner, calls = runner.act, [0]
+
+    def act(z: np.ndarray) -> np.ndarray:
+        calls[0] += 1
+        return np.array([np.nan]) if calls[0] > nan_after else inner(z)
+
+    runner.act = act  # type: ignore[method-assign]
+    pipe, log, setpoints = fly(cfg, runner, 0.5)
+    assert pipe.supervisor.abort is AbortReason.POLICY_FAULT and pipe.phase is Phase.IDLE
+    assert pipe.policy_faults == 1 and calls[0] == nan_after + 1  # refused once, then held
+    phases = [ph for _, ph, _, _ in log]
+    i_swing, i_hold = phases.index(Phase.SWING), phases.index(Phase.HOLD)
+    # mid-swing: the supervisor holds at the faulty sample's own frame; a first sample is
+    # only taken after the supervisor's tick, so that frame holds and the next one aborts
+    frames_per_sample = round(0.02 / DT)  # dt_tau sqrt(l/g) = 20 ms at l = 0.5 m
+    assert i_hold - i_swing == (1 if nan_after == 0 else nan_after * frames_per_sample)
+    sp = setpoints[i_hold - 1 if nan_after == 0 else i_hold]
+    assert isinstance(sp, PositionTarget) and sp.is_hold
+    assert sp.pos_ned_m is not None and np.all(np.isfinite(sp.pos_ned_m))
+    after = [p for i, p in enumerate(phases[i_hold:], i_hold) if p is not phases[i - 1]]
+    assert after == [Phase.HOLD, Phase.LAND, Phase.IDLE]

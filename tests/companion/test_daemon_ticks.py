@@ -9,6 +9,7 @@ HEARTBEATs are lost (the link counts as down) but whose telemetry still tells a
 clock that stands still must not make the wall-clock gap count as a mocap gap.
 Real outages still tick: the autopilot's clock passing 0.1 s beyond the last frame,
 or no telemetry at all for ``link.link_lost_after_s`` (the local clock then).
+And a refused policy sample shows in the daemon's counters and status document.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from companion.daemon import AutopilotClockOffset, Daemon
 from companion.estimator import ConfiguredCable
 from companion.link.base import VehicleStatus
 from companion.mocap.frames import MocapFrame, RigidBodyPose, frozen
+from companion.mocap.natnet import NatNetClient, NatNetClientConfig
+from companion.pipeline import FrameInput, StepOutput, VehicleView
 from tests.companion.test_daemon_sitl import make_runner
 
 PERIOD_S = 0.004  # 250 Hz, the default mocap rate
@@ -45,6 +48,7 @@ class _FakeLink:
 
     def __init__(self) -> None:
         self.status = SimpleNamespace(value=VehicleStatus())
+        self.stats = SimpleNamespace(rx=0, tx=0, bad_data=0, bad_signature=0)
         self.alive = True
         self.setpoints: list[int] = []
 
@@ -60,9 +64,7 @@ class _FakeLink:
     def telemetry(self, time_boot_ms: int, now_s: float) -> None:
         """A LOCAL_POSITION_NED stamped ``time_boot_ms`` arrives at local time ``now_s``."""
         v = self.status.value
-        self.status.value = replace(
-            v, local_time_boot_ms=time_boot_ms, local_position_time_s=now_s
-        )
+        self.status.value = replace(v, local_time_boot_ms=time_boot_ms, local_position_time_s=now_s)
 
 
 def _frame(number: int, t_s: float, recv_s: float) -> MocapFrame:
@@ -183,3 +185,22 @@ def test_clock_offset_is_the_largest_lower_bound_of_the_window() -> None:
     assert off.offset_s == pytest.approx(9.5)
     with pytest.raises(ValueError, match="window_s"):
         AutopilotClockOffset(window_s=0.0)
+
+
+def test_a_refused_policy_sample_is_counted_in_the_status(
+    rig: tuple[Daemon, _FakeLink, _Clock],
+) -> None:
+    d, link, clock = rig
+    d.mocap = NatNetClient(NatNetClientConfig(), clock)  # never started: its stats only
+    step = d.pipeline.step
+
+    def faulty(inp: FrameInput, vehicle: VehicleView) -> StepOutput:
+        out = step(inp, vehicle)
+        return replace(out, policy_fault="non-finite action nan") if inp.frame_number == 3 else out
+
+    d.pipeline.step = faulty  # type: ignore[method-assign]
+    _fly_frames(d, link, clock, 5, telemetry_every=1)
+    assert d.counters["policy_faults"] == 1
+    doc = d.status_document()
+    assert doc["loop"]["policy_faults"] == 1
+    assert doc["mocap"]["duplicates"] == 0 and doc["mocap"]["ignored"] == 0

@@ -123,13 +123,21 @@ def test_saturation_in_normalized_units_and_non_finite_input(tmp_path: Path) -> 
     assert cmd.accel_m_s2 == pytest.approx(
         driver_load_accel(cmd.force_n, 0.0, 0.0, 0.85, 0.062, 0.8)
     )
-    nan_runner = PolicyRunner(manifest, lambda z: np.array([math.nan]), PHYS)
-    _, cmd = nan_runner.step(nan_runner.begin(0.0, ORIGIN, 0.8), make_estimate(0.0), AXIS)
-    assert cmd.u_nd == 0.0
-    _, cmd = runner.step(
-        runner.begin(0.0, ORIGIN, 0.8), make_estimate(0.0, pos=(math.nan, 0, 0)), AXIS
+    assert cmd.fault == ""
+    for bad in (math.nan, math.inf):
+        nan_runner = PolicyRunner(manifest, lambda z, bad=bad: np.array([bad]), PHYS)
+        _, cmd = nan_runner.step(nan_runner.begin(0.0, ORIGIN, 0.8), make_estimate(0.0), AXIS)
+        assert cmd.u_nd == 0.0 and math.isfinite(cmd.force_n) and math.isfinite(cmd.accel_m_s2)
+        assert cmd.fault.startswith("non-finite action")  # the supervisor aborts the swing on it
+    calls: list[np.ndarray] = []
+    spy = PolicyRunner(manifest, lambda z: calls.append(z) or np.array([1.0]), PHYS)
+    state, cmd = spy.step(
+        spy.begin(0.0, ORIGIN, 0.8), make_estimate(0.0, pos=(math.nan, 0, 0)), AXIS
     )
-    assert cmd.u_nd == 0.0  # a non-finite observation never reaches the network
+    assert cmd.u_nd == 0.0 and not calls  # a non-finite observation never reaches the network
+    assert cmd.fault.startswith("non-finite observation")
+    _, held = spy.step(state, make_estimate(0.001, pos=(math.nan, 0, 0)), AXIS)
+    assert not held.sampled and held.fault == ""  # refused once, at its sample
 
 
 def test_acceleration_form_force_is_the_model_inverse(tmp_path: Path) -> None:

@@ -58,6 +58,7 @@ EXPECTED_TABLE = [
     (Phase.LAND, Event.DISARMED, Phase.IDLE),
     (Phase.LAND, Event.GAVE_UP, Phase.IDLE),
     (Phase.SETTLE, Event.REPLAN, Phase.GO_TO_START),
+    (Phase.SWING, Event.POLICY_FAULT, Phase.HOLD),
 ]
 
 
@@ -280,6 +281,21 @@ FAILSAFES = [
     ),
     # a few ticks without frames that span more than stale_frames_hold periods: hold
     (Phase.SWING, {"stale": 3, "t": 2.2}, Event.ABORT, Phase.HOLD, AbortReason.MOCAP_STALE),
+    (
+        Phase.SWING,
+        {"policy_fault": "non-finite action nan"},
+        Event.POLICY_FAULT,
+        Phase.HOLD,
+        AbortReason.POLICY_FAULT,
+    ),
+    # the root cause wins: the drone lost by mocap (the policy's NaN may follow from it)
+    (
+        Phase.SWING,
+        {"stale": 10, "policy_fault": "non-finite observation"},
+        Event.ABORT,
+        Phase.HOLD,
+        AbortReason.MOCAP_STALE,
+    ),
 ]
 
 
@@ -300,6 +316,26 @@ def test_failsafe(
     assert s.abort is reason
     if expected is Phase.HOLD:
         assert s.hold_ned_m is not None and np.all(np.isfinite(s.hold_ned_m))
+
+
+def test_policy_fault_holds_on_the_current_position_then_lands(
+    sup_params: SupervisorParams,
+) -> None:
+    p = sup_params
+    here = (0.3, 0.0, -1.4)
+    s, d = supervisor_step(
+        in_phase(Phase.SWING), obs(2.0, pos=here, policy_fault="non-finite action nan"), p
+    )
+    assert (d.event, d.phase, d.reason, d.detail) == (
+        Event.POLICY_FAULT, Phase.HOLD, AbortReason.POLICY_FAULT, "non-finite action nan",
+    )  # fmt: skip
+    assert s.abort is AbortReason.POLICY_FAULT and s.abort_detail == "non-finite action nan"
+    np.testing.assert_allclose(s.hold_ned_m, here)
+    s, phases = run(s, p, 2.0 + DT, int((p.hold_s + 0.1) / DT), pos=here)
+    assert phases[-1] is Phase.LAND and s.abort is AbortReason.POLICY_FAULT
+    for phase in (Phase.SETTLE, Phase.HOLD, Phase.LAND):  # the policy flies only the swing
+        _, d = supervisor_step(in_phase(phase), obs(0.004, policy_fault="x"), p)
+        assert d.reason is not AbortReason.POLICY_FAULT and d.event is not Event.POLICY_FAULT
 
 
 def test_mocap_stale_holds_on_the_last_good_estimate_then_lands(

@@ -100,6 +100,13 @@ def test_shipped_fault_campaign_and_its_expectations() -> None:
     assert [s.trials for s in fc.specs()] == [1] * 34
     spec = fc.spec
     assert expected(FaultSpec("cable_change", at_phase="settle", value=9.0), spec)[0] == ("cable_out_of_range",)
+    # a NaN policy aborts the swing (hold, then land) whenever the swing samples it while it is on
+    assert by["nan_policy_swing"].expect == ("policy_fault",)
+    assert by["nan_policy_swing"].expect_vehicle == ("none",)
+    assert expected(FaultSpec("nan_policy", at_phase="takeoff"), spec)[0] == ("policy_fault",)
+    assert expected(FaultSpec("nan_policy", at_phase="swing", duration_s=0.001), spec)[0] == ("none", "policy_fault")
+    assert expected(FaultSpec("nan_policy", at_phase="swing", duration_s=0.5), spec)[0] == ("policy_fault",)
+    assert expected(FaultSpec("nan_policy", at_phase="hold"), spec)[0] == ("none",)
 
 
 def test_soak_draws_are_seeded() -> None:
