@@ -102,13 +102,25 @@ class Summary:
         return self.successes / self.n if self.n else 0.0
 
 
-def summarize(errors_m: Sequence[float] | Array, tolerance_m: float) -> Summary:
-    """Success count and 3-D RMSE of closest-approach errors (NaN counts as a failure)."""
+def summarize(
+    errors_m: Sequence[float] | Array, tolerance_m: float, successes: Sequence[bool] | None = None
+) -> Summary:
+    """Success count and 3-D RMSE of closest-approach errors (NaN counts as a failure).
+
+    ``successes`` (one flag per trial) overrides the tolerance test, e.g. for trials whose
+    load came close but whose mission did not end as planned.
+    """
     e = np.asarray(list(errors_m), dtype=np.float64)
     if e.size == 0:
         return Summary(0, 0, math.nan, math.nan, math.nan)
     finite = np.isfinite(e)
-    ok = int(np.sum(finite & (e <= tolerance_m)))
+    if successes is None:
+        ok = int(np.sum(finite & (e <= tolerance_m)))
+    else:
+        flags = list(successes)
+        if len(flags) != e.size:
+            raise ValueError(f"{len(flags)} success flags for {e.size} errors")
+        ok = sum(bool(f) for f in flags)
     if not np.all(finite):
         return Summary(int(e.size), ok, math.inf, math.inf, math.inf)
     return Summary(
@@ -120,12 +132,24 @@ def summarize(errors_m: Sequence[float] | Array, tolerance_m: float) -> Summary:
     )
 
 
-def group_by(keys: Iterable[float], errors_m: Iterable[float], tolerance_m: float) -> dict[float, Summary]:
+def group_by(
+    keys: Iterable[float],
+    errors_m: Iterable[float],
+    tolerance_m: float,
+    successes: Iterable[bool] | None = None,
+) -> dict[float, Summary]:
     """Summaries per key (e.g. per cable length), keys in ascending order."""
-    groups: dict[float, list[float]] = {}
-    for k, e in zip(keys, errors_m, strict=True):
-        groups.setdefault(float(k), []).append(float(e))
-    return {k: summarize(v, tolerance_m) for k, v in sorted(groups.items())}
+    errs = list(errors_m)
+    flags = list(successes) if successes is not None else [None] * len(errs)
+    groups: dict[float, tuple[list[float], list[bool | None]]] = {}
+    for k, e, f in zip(keys, errs, flags, strict=True):
+        g = groups.setdefault(float(k), ([], []))
+        g[0].append(float(e))
+        g[1].append(f)
+    return {
+        k: summarize(v, tolerance_m, None if successes is None else [bool(f) for f in fl])
+        for k, (v, fl) in sorted(groups.items())
+    }
 
 
 def target_point(

@@ -86,17 +86,19 @@ class CampaignResult:
     @property
     def overall(self) -> Summary:
         """Success and RMSE over every trial."""
-        return summarize([t.error_m for t in self.trials], self.tolerance_m)
+        return summarize([t.error_m for t in self.trials], self.tolerance_m, [t.success for t in self.trials])
 
     @property
     def per_cable(self) -> dict[float, Summary]:
         """Success and RMSE per cable length."""
-        return group_by([t.cable_m for t in self.trials], [t.error_m for t in self.trials], self.tolerance_m)
+        return group_by([t.cable_m for t in self.trials], [t.error_m for t in self.trials], self.tolerance_m,
+                        [t.success for t in self.trials])
 
     @property
     def per_load(self) -> dict[float, Summary]:
         """Success and RMSE per load mass."""
-        return group_by([t.load_kg for t in self.trials], [t.error_m for t in self.trials], self.tolerance_m)
+        return group_by([t.load_kg for t in self.trials], [t.error_m for t in self.trials], self.tolerance_m,
+                        [t.success for t in self.trials])
 
 
 def _summary_json(s: Summary) -> dict[str, Any]:

@@ -129,3 +129,13 @@ def test_shipped_campaign_files_load():
     assert specs["load_mass"].load_masses_kg == (0.03, 0.062, 0.15, 0.3)
     assert specs["baseline_plain"].policy == "slung_load_plain"
     assert specs["baseline_dr"].policy == "slung_load_dr"
+
+
+def test_success_flags_override_the_tolerance():
+    """A trial whose load came close but whose mission ended in a hold is not a success."""
+    s = summarize([0.01, 0.02], 0.05, [True, False])
+    assert s.successes == 1 and s.rmse_m > 0
+    g = group_by([0.5, 0.5, 1.0], [0.01, 0.02, 0.2], 0.05, [True, False, False])
+    assert (g[0.5].successes, g[1.0].successes) == (1, 0)
+    with pytest.raises(ValueError, match="flags"):
+        summarize([0.01], 0.05, [True, False])
