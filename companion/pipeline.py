@@ -211,11 +211,16 @@ class FlightPipeline:
         if policy_target is not None and not np.allclose(
             policy_target, cfg.mission.target_offset_nd, atol=1e-6
         ):
-            log.warning(
-                "mission.target_offset_nd %s differs from the policy's trained target %s: "
-                "the load will not reach mission.target_load_ned_m",
+            # A calibrated offset (the policy's measured first-swing point, policies.landing)
+            # differs a little on purpose; a large difference is most likely a wrong config.
+            gap = float(np.linalg.norm(np.subtract(policy_target, cfg.mission.target_offset_nd)))
+            log.log(
+                logging.WARNING if gap > 0.25 else logging.INFO,
+                "mission.target_offset_nd %s differs from the policy's trained target %s by %.3f l: "
+                "the start is placed for mission.target_offset_nd",
                 cfg.mission.target_offset_nd,
                 policy_target,
+                gap,
             )
         self.supervisor = SupervisorState()
         self.commands = CommandResults()
