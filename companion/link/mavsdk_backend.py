@@ -487,6 +487,11 @@ class MavsdkLink:
         if self._tasks:
             await asyncio.wait(self._tasks, timeout=timeout_s)
         self._tasks.clear()
+        # No new sends, and the ones in flight finish first: each runs a call into the C
+        # library on a worker thread, and destroying the library under it crashes the process.
+        self._system = None
+        if self._sends:
+            await asyncio.wait(set(self._sends), timeout=timeout_s)
         if self._mavsdk is not None:
             mavsdk, self._mavsdk = self._mavsdk, None
             await asyncio.wait_for(asyncio.to_thread(mavsdk.destroy), timeout_s)
