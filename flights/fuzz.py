@@ -176,7 +176,7 @@ def companion_natnet() -> Target:
         s0, info0, defs0 = client.stats, client.server_info, client.model_defs
         client._on_datagram(data, ("127.0.0.1", 9))  # the data/command sockets' handler
         s1 = client.stats
-        if s1.malformed > s0.malformed:
+        if s1.malformed > s0.malformed or s1.duplicates > s0.duplicates or s1.ignored > s0.ignored:
             return REJECTED
         if s1.frames > s0.frames or client.server_info is not info0 or client.model_defs is not defs0:
             return ACCEPTED
