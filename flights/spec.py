@@ -86,8 +86,13 @@ class CampaignSpec:
     trial (a baseline trained at one cable length, flown on others to measure how it fails)."""
     start_from: str = "policy"
     """Where the drone starts: ``policy`` = target minus l times the homogeneous policy's own
-    first-swing point (:mod:`policies.landing`, measured on the nominal model); ``target`` =
-    target minus l times the training target T (the plain and DR baselines always use it)."""
+    first-swing point (:mod:`policies.landing`, measured on the nominal model), provided that
+    point lies within ``max_start_calibration_nd`` of the training target T (a policy that does
+    the task, with a small systematic bias); otherwise, and with ``target``, target minus l
+    times T (the plain and DR baselines always use T)."""
+    max_start_calibration_nd: float = 0.1
+    """Largest distance (units of l) between the policy's first-swing point and T that the start
+    placement calibrates away; a policy that lands further from T is flown uncalibrated."""
     drone_mass_kg: float = 0.85
     load_masses_kg: tuple[float, ...] = (0.062,)
     setpoint_mode: str = "trajectory"
@@ -215,6 +220,9 @@ def parse_campaign(data: Any, source: str = "<campaign>") -> CampaignSpec:
         vehicle=_str("vehicle", d.get("vehicle", base.vehicle)),
         policy_dir=None if d.get("policy_dir") is None else _str("policy_dir", d["policy_dir"]),
         start_from=_str("start_from", d.get("start_from", "policy"), ("policy", "target")),
+        max_start_calibration_nd=_num(
+            "max_start_calibration_nd", d.get("max_start_calibration_nd", 0.1), 0.0, 1.0
+        ),
         fly_outside_validity=_bool("fly_outside_validity", d.get("fly_outside_validity", False)),
         drone_mass_kg=_num("drone_mass_kg", d.get("drone_mass_kg", base.drone_mass_kg), 0.05, 50.0),
         load_masses_kg=_list("load_masses_kg", d.get("load_masses_kg", list(base.load_masses_kg)), 0.001, 10.0),

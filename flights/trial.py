@@ -105,8 +105,9 @@ def start_offset_nd(job: TrialJob) -> tuple[float, float]:
 
     For a homogeneous policy with ``start_from: policy``, the policy's own first-swing point
     (:func:`policies.landing.first_swing_point`), measured on the nominal model with the
-    vehicle's attitude lag and delay as a first-order lag in scaled time; otherwise the
-    training target ``(D + sin a, cos a)``.
+    vehicle's attitude lag and delay as a first-order lag in scaled time, when it lies within
+    ``max_start_calibration_nd`` of the training target; otherwise the training target
+    ``(D + sin a, cos a)``: a policy that does not do the task is not made to look as if it did.
     """
     c = job.campaign
     a = math.radians(c.target.swing_angle_deg)
@@ -118,6 +119,8 @@ def start_offset_nd(job: TrialJob) -> tuple[float, float]:
         return ideal
     lag_tau = (c.attitude_lag_s + c.attitude_delay_s) * math.sqrt(9.81 / job.cable_m)
     p = first_swing_point(pol, lag_tau)
+    if p.miss_nd > c.max_start_calibration_nd:  # the policy does not do the task: no calibration
+        return ideal
     return (p.along_nd, p.down_nd)
 
 
