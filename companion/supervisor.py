@@ -272,11 +272,11 @@ def derive_event(
         if ph is Phase.LAND:
             return Event.LANDED, None, ""
         return Event.DISARMED, AbortReason.VEHICLE_DISARMED, ""
-    # -- mocap: hold after N stale frames, land after stale_s_land
+    # -- mocap: hold after N stale frames, land after stale_s_land. An active phase always
+    # holds first, even when the first tick that sees the outage already finds it longer than
+    # stale_s_land (ticks come on the autopilot's clock, which may jump): hold, then land.
     if ph in AIRBORNE_PHASES and ph is not Phase.LAND:
         lost_s = t - s.last_good_t_s if est.drone_stale_frames else 0.0
-        if est.drone_stale_frames and lost_s >= p.stale_s_land:
-            return Event.ABORT_LAND, AbortReason.MOCAP_LOST, f"drone untracked for {lost_s:.2f} s"
         stale_hold = est.drone_stale_frames >= p.stale_frames_hold or (
             est.drone_stale_frames > 0 and lost_s >= p.stale_frames_hold * p.frame_period_s
         )
@@ -286,6 +286,8 @@ def derive_event(
                 AbortReason.MOCAP_STALE,
                 f"{est.drone_stale_frames} frames without the drone",
             )
+        if est.drone_stale_frames and lost_s >= p.stale_s_land:
+            return Event.ABORT_LAND, AbortReason.MOCAP_LOST, f"drone untracked for {lost_s:.2f} s"
     # -- link
     if not obs.link_up and ph in ACTIVE_PHASES:
         return Event.ABORT, AbortReason.LINK_LOST, ""

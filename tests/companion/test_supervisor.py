@@ -361,6 +361,19 @@ def test_mocap_stale_holds_on_the_last_good_estimate_then_lands(
     assert (first_land + 1) * DT == pytest.approx(p.stale_s_land, abs=2 * DT)
 
 
+def test_a_long_outage_seen_late_still_holds_before_landing(sup_params: SupervisorParams) -> None:
+    """The first tick that sees the outage may already be past stale_s_land (ticks come on the
+    autopilot's clock): an active phase holds first (MOCAP_STALE), and lands from the hold."""
+    p = sup_params
+    s = in_phase(Phase.SETTLE)
+    s, _ = run(s, p, 0.0, 5, pos=(0.3, 0.0, -1.5))
+    late = 5 * DT + 2.0 * p.stale_s_land
+    s, d = supervisor_step(s, obs(late, pos=(9.0, 9.0, 9.0), stale=3), p)
+    assert d.phase is Phase.HOLD and s.abort is AbortReason.MOCAP_STALE
+    s, d = supervisor_step(s, obs(late + DT, pos=(9.0, 9.0, 9.0), stale=4), p)
+    assert d.phase is Phase.LAND and s.abort is AbortReason.MOCAP_STALE
+
+
 def test_link_lost_holds_until_the_link_returns_then_lands(sup_params: SupervisorParams) -> None:
     p = sup_params
     s = in_phase(Phase.SWING)
