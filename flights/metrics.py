@@ -35,7 +35,7 @@ def forward_swing_angle(drone_pos_ned_m: Array, load_pos_ned_m: Array, axis_ne: 
     ax = np.asarray(axis_ne, dtype=np.float64)[:2]
     ax = ax / np.linalg.norm(ax)
     along = rel[:, 0] * ax[0] + rel[:, 1] * ax[1]
-    return np.arctan2(along, rel[:, 2])
+    return np.asarray(np.arctan2(along, rel[:, 2]), dtype=np.float64)
 
 
 @dataclass(frozen=True, slots=True)

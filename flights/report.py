@@ -39,6 +39,7 @@ def plot_campaign(c: CampaignResult, out_dir: Path, step_nd: float, angle_deg: f
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
 
     reps = _representatives(c)
     if not reps:
@@ -79,7 +80,7 @@ def plot_campaign(c: CampaignResult, out_dir: Path, step_nd: float, angle_deg: f
         else:
             tx, tz = t.cable_m * (step_nd + math.sin(a)), -t.cable_m * math.cos(a)
         ax.plot([tx], [tz], "x", color=line.get_color(), ms=10)
-        ax.add_patch(plt.Circle((tx, tz), tol, fill=False, ls="--", color=line.get_color()))
+        ax.add_patch(Circle((tx, tz), tol, fill=False, ls="--", color=line.get_color()))
     ax.set_xlabel("along the swing axis from the start [m]")
     ax.set_ylabel("height relative to the drone's start [m]")
     ax.set_title(f"{c.name}: load path and targets (x), tolerance {100 * tol:.0f} cm")
