@@ -222,7 +222,9 @@ async def fly_trial(job: TrialJob) -> TrialResult:
         log = read_framelog(run_dir / "frames.hlf") if (run_dir / "frames.hlf").exists() else None
         checked = log_check(run_dir, daemon.counters["frames"]) if c.faults else {}
     reactions = faults.reactions(daemon.pipeline.phase.value, checked) if c.faults else ()
-    return _score(job, rec, daemon, log, outcome, time.perf_counter() - t_wall, reactions)
+    along, down = cfg.mission.target_offset_nd
+    offset = (float(along), float(down))
+    return _score(job, rec, daemon, log, outcome, time.perf_counter() - t_wall, reactions, offset)
 
 
 def _abort(daemon: Daemon) -> str | None:
@@ -232,10 +234,18 @@ def _abort(daemon: Daemon) -> str | None:
 
 
 def _score(
-    job: TrialJob, rec: _Recorder, daemon: Daemon, log: Any, outcome: str, wall_s: float, reactions: Any = ()
+    job: TrialJob,
+    rec: _Recorder,
+    daemon: Daemon,
+    log: Any,
+    outcome: str,
+    wall_s: float,
+    reactions: Any,
+    offset_nd: tuple[float, float],
 ) -> TrialResult:
+    """Score the first swing; ``offset_nd`` is the start offset the companion actually flew."""
     c = job.campaign
-    axis, target, start = geometry(c, job.cable_m, start_offset_nd(job))
+    axis, target, start = geometry(c, job.cable_m, offset_nd)
     t = np.array(rec.t)
     timings = {ph.value: float(ts) for ts, ph in daemon.phase_history}
     swing_idx = np.flatnonzero(np.array(rec.swing, dtype=bool))
