@@ -73,6 +73,7 @@ async def fly(minutes: float, policy: str) -> dict[str, object]:
             t0 = time.perf_counter()
             code = await d.run()
             wall = time.perf_counter() - t0
+            exit_reason = d.exit_reason
             sim = v.sim_time_s
     hold = [s for s in samples if s[3] == "hold"]
     base, last = (hold[1], hold[-1]) if len(hold) >= 3 else (samples[0], samples[-1])
@@ -80,6 +81,7 @@ async def fly(minutes: float, policy: str) -> dict[str, object]:
         "bench": "companion_memory",
         "policy": policy,
         "exit_code": code,
+        "exit_reason": exit_reason,
         "sim_minutes": sim / 60.0,
         "wall_s": wall,
         "rtf": sim / wall,

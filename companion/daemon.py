@@ -3,8 +3,9 @@
 Tasks: ``control`` (driven by mocap frames: every frame goes through
 :class:`companion.pipeline.FlightPipeline` and is answered with exactly one
 setpoint whose ``time_boot_ms`` is the frame's timestamp in ms, which the mock
-vehicle's lockstep relies on), ``vision`` (the drone's pose to the autopilot as
-VISION_POSITION_ESTIMATE at ``link.vision_rate_hz`` of mocap time), ``supervisor``
+vehicle's lockstep relies on; after the setpoint, the same callback forwards the
+drone's pose to the autopilot as VISION_POSITION_ESTIMATE at ``link.vision_rate_hz``
+of mocap time), ``supervisor``
 (runs the slow commands the phase asks for: preflight checks, OFFBOARD + arm,
 land, disarm), ``mocap`` (frame rate and staleness for the status),
 ``log-writer`` (per-frame rows to the columnar log, off the control path) and
@@ -162,6 +163,8 @@ class Daemon:
         self._mocap_rate_hz = math.nan
         self._stop_deadline: float | None = None
         self.exit_reason = ""
+        self._vision_period_s = 1.0 / cfg.link.vision_rate_hz
+        self._vision_next_t_s = -math.inf
 
     # ---------------------------------------------------------------- lifecycle
 
@@ -214,7 +217,6 @@ class Daemon:
             try:
                 async with asyncio.TaskGroup() as tg:
                     tg.create_task(self._control_loop(), name="control")
-                    tg.create_task(self._vision_loop(), name="vision")
                     tg.create_task(self._supervisor_loop(), name="supervisor")
                     tg.create_task(self._mocap_loop(), name="mocap")
                     tg.create_task(self._log_writer_loop(), name="log-writer")
@@ -288,6 +290,7 @@ class Daemon:
         if v is not None and v.local_time_boot_ms > 0:  # stamped telemetry (not MAVSDK's)
             self._autopilot_offset.update(frame.timestamp_s, v.local_time_boot_ms / 1000.0)
         self._guarded(frame_input(frame), frame.recv_time_s, synthetic=False)
+        self._forward_vision(frame)
 
     def _guarded(self, inp: FrameInput, arrival_s: float, synthetic: bool) -> None:
         try:
@@ -404,24 +407,28 @@ class Daemon:
 
     # ---------------------------------------------------------------- other tasks
 
-    async def _vision_loop(self) -> None:
-        """The drone's pose to the autopilot, paced on mocap time."""
-        assert self.mocap is not None and self.link is not None
-        period_s = 1.0 / self.cfg.link.vision_rate_hz
-        last_t = -math.inf
-        while True:
-            try:
-                frame = await self.mocap.latest.wait_next(1.0)
-            except TimeoutError:
-                continue
-            d = frame.drone
-            if d is None or not d.tracking_valid or frame.timestamp_s - last_t < period_s - 1e-6:
-                continue
-            last_t = frame.timestamp_s
-            with contextlib.suppress(ValueError):
-                usec = max(0, round(frame.timestamp_s * 1e6))
-                self.link.send_vision_position_estimate(usec, d.pos_ned_m, quat_to_rpy(d.q_wxyz))
-                self.counters["vision"] += 1
+    def _forward_vision(self, frame: MocapFrame) -> None:
+        """The drone's pose to the autopilot as external vision, paced on mocap time (after
+        the frame's setpoint left: this never adds to its latency, and costs no task wake-up
+        per frame)."""
+        assert self.link is not None
+        d = frame.drone
+        if d is None or not d.tracking_valid:
+            return
+        t, period = frame.timestamp_s, self._vision_period_s
+        if t < self._vision_next_t_s - 1e-6:
+            return
+        # phase-locked to mocap time, so the mean rate is the configured one (not the next
+        # frame rate divisor below it); after a gap it restarts from this frame
+        next_t = self._vision_next_t_s + period
+        self._vision_next_t_s = next_t if t < next_t else t + period
+        try:
+            usec = max(0, round(frame.timestamp_s * 1e6))
+            self.link.send_vision_position_estimate(usec, d.pos_ned_m, quat_to_rpy(d.q_wxyz))
+        except ValueError:  # a non-finite pose is never sent
+            self.counters["send_errors"] += 1
+            return
+        self.counters["vision"] += 1
 
     async def _supervisor_loop(self) -> None:
         """Run the command each phase needs, once per entry, and report back."""

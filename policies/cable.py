@@ -35,7 +35,6 @@ The simulated experiment of ``policies rls cable`` is in :mod:`policies.cable_si
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from policies.models import G_M_S2
 from policies.rls import RlsState, rls_init, rls_update
+from policies.window import RollingWindow, median, robust_location
 
 Array = NDArray[np.float64]
 
@@ -123,21 +123,14 @@ def _unit_quat(q: Array) -> Array | None:
     return q / norm
 
 
-def _robust(d: Array, min_spread_m: float) -> tuple[float, float]:
-    """Median and robust sigma (1.4826 MAD, floored) of distances ``d``."""
-    med = float(np.median(d))
-    spread = 1.4826 * float(np.median(np.abs(d - med)))
-    return med, max(spread, min_spread_m)
-
-
 def _is_outlier(
-    window: deque[float], dist: float, k: float, min_spread_m: float, min_samples: int
+    window: RollingWindow, dist: float, k: float, min_spread_m: float, min_samples: int
 ) -> bool:
     """A distance farther than ``k`` robust sigmas from the window's median (once it has
     ``min_samples``; before that everything is accepted and filtered at estimate time)."""
     if len(window) < min_samples:
         return False
-    med, spread = _robust(np.fromiter(window, np.float64, len(window)), min_spread_m)
+    med, spread = robust_location(window.values, min_spread_m)
     return abs(dist - med) > k * spread
 
 
@@ -200,8 +193,10 @@ class GeometricCableEstimator:
     def __init__(self, config: GeometricCableConfig | None = None) -> None:
         self.config = config or GeometricCableConfig()
         self._frames = _FrameCounter()
-        self._t: deque[float] = deque(maxlen=self.config.max_samples)
-        self._d: deque[float] = deque(maxlen=self.config.max_samples)
+        self._t = RollingWindow(maxlen=self.config.max_samples)
+        self._d = RollingWindow(maxlen=self.config.max_samples)
+        self._stats: tuple[float, float] | None = None
+        """Median and robust sigma of ``_d`` as it is now (None once it changed)."""
         self._n_inliers_total = 0
         self._last = CableEstimate(math.nan, math.inf, 0.0, False, math.nan, 0)
 
@@ -229,33 +224,50 @@ class GeometricCableEstimator:
             p, q, load = frame
             attach = attachment_point_ned(p, q, self.config.attach_offset_body_m)
             dist = float(np.linalg.norm(load - attach))
-            if _is_outlier(self._d, dist, self.config.outlier_k, self.config.min_spread_m,
-                           self.config.min_samples):
+            if self._is_outlier(dist):
                 self._frames.n_rejected += 1
             else:
                 self._t.append(t)
                 self._d.append(dist)
+                self._stats = None
                 self._n_inliers_total += 1
         return self._estimate(t) if math.isfinite(t) else self._last
 
+    def _is_outlier(self, dist: float) -> bool:
+        """A distance farther than ``outlier_k`` robust sigmas from the window's median (once
+        it has ``min_samples``; before that everything is accepted and filtered at estimate
+        time). The window's statistics are the ones the last estimate computed, when the
+        window has not changed since (every frame but the first)."""
+        cfg = self.config
+        if len(self._d) < cfg.min_samples:
+            return False
+        if self._stats is None:
+            self._stats = robust_location(self._d.values, cfg.min_spread_m)
+        med, spread = self._stats
+        return abs(dist - med) > cfg.outlier_k * spread
+
     def _estimate(self, t: float) -> CableEstimate:
         cfg = self.config
-        while self._t and self._t[0] < t - cfg.window_s:
-            self._t.popleft()
-            self._d.popleft()
+        if self._t:
+            before = len(self._t)
+            self._t.drop_older(None, t - cfg.window_s)
+            if len(self._t) != before:
+                self._d.drop_front(before - len(self._t))
+                self._stats = None
         if not self._d:
             est = CableEstimate(self._last.length_m, self._last.sigma_m, 0.0, False, t,
                                 self._n_inliers_total)
             self._last = est
             return est
-        d = np.fromiter(self._d, np.float64, len(self._d))
-        med, spread = _robust(d, cfg.min_spread_m)
+        d = self._d.values
+        self._stats = med, spread = robust_location(d, cfg.min_spread_m)
         inl = d[np.abs(d - med) <= cfg.outlier_k * spread]
         n = int(inl.size)
-        length = float(np.mean(inl))
-        std = float(np.std(inl, ddof=1)) if n > 1 else spread
+        length = float(inl.sum()) / n
+        dev = inl - length
+        std = math.sqrt(float(dev @ dev) / (n - 1)) if n > 1 else spread
         sigma = max(std, cfg.min_spread_m * 0.1) / math.sqrt(n)
-        age = t - self._t[-1]
+        age = t - float(self._t.last())
         fresh = max(0.0, 1.0 - age / cfg.max_age_s)
         count = min(1.0, n / (4.0 * cfg.min_samples))
         precision = 1.0 / (1.0 + (sigma / cfg.sigma_valid_m) ** 2)
@@ -317,8 +329,8 @@ class DynamicCableEstimator:
         c0 = 1.0 / cfg.l_prior_m
         self._rls: RlsState = rls_init([c0], [(cfg.prior_rel_std * c0) ** 2])
         self._frames = _FrameCounter()
-        self._buf: deque[tuple[float, Array]] = deque()
-        self._dist: deque[float] = deque(maxlen=cfg.gate_samples)
+        self._buf = RollingWindow(width=11)  # t, then the row of _push
+        self._dist = RollingWindow(maxlen=cfg.gate_samples)
         self._acc_given = False
         self._resid_var = 0.0
         self._t_update = -math.inf
@@ -375,30 +387,33 @@ class DynamicCableEstimator:
                 self._frames.n_rejected += 1
             else:
                 self._dist.append(dist)
-                row = np.concatenate([r / dist, attach, acc if acc is not None else np.zeros(3),
-                                      [dist]])
+                row = np.empty(11, np.float64)
+                row[0] = t
+                row[1:4] = r / dist
+                row[4:7] = attach
+                row[7:10] = acc if acc is not None else 0.0
+                row[10] = dist
                 self._push(t, row, acc is not None)
         return self._estimate(t) if math.isfinite(t) else self._last
 
     def _push(self, t: float, row: Array, has_acc: bool) -> None:
         cfg = self.config
-        if self._buf and (t - self._buf[-1][0] > cfg.max_gap_s or has_acc != self._acc_given):
+        if self._buf and (t - float(self._buf.values[-1, 0]) > cfg.max_gap_s
+                          or has_acc != self._acc_given):
             self._buf.clear()
         self._acc_given = has_acc
-        self._buf.append((t, row))
+        self._buf.append(row)
         window_s = self.fit_window_s
-        while self._buf and self._buf[0][0] < t - window_s:
-            self._buf.popleft()
-        if len(self._buf) < cfg.poly_order + 4 or t - self._buf[0][0] < 0.9 * window_s:
+        self._buf.drop_older(0, t - window_s)
+        if len(self._buf) < cfg.poly_order + 4 or t - float(self._buf.values[0, 0]) < 0.9 * window_s:
             return
         if len(self._dist) < _GATE_MIN_SAMPLES:
             return
-        ts = np.fromiter((b[0] for b in self._buf), np.float64, len(self._buf))
-        rows = np.stack([b[1] for b in self._buf])
-        tc = 0.5 * (ts[0] + ts[-1])
+        window = self._buf.values
+        ts, rows = window[:, 0], window[:, 1:]
+        tc = 0.5 * (float(ts[0]) + float(ts[-1]))
         # frames that entered before the gate had its statistics are checked again here
-        med, spread = _robust(np.fromiter(self._dist, np.float64, len(self._dist)),
-                              cfg.min_spread_m)
+        med, spread = robust_location(self._dist.values, cfg.min_spread_m)
         keep = np.abs(rows[:, 9] - med) <= cfg.outlier_k * spread
         if int(np.count_nonzero(keep)) < cfg.poly_order + 4:
             return
@@ -409,7 +424,7 @@ class DynamicCableEstimator:
         # a ghost marker at the right distance but off the cable's line: reject and refit
         res = np.linalg.norm(vander @ coef[:, 0:3] - rows[:, 0:3], axis=1)
         floor = cfg.min_spread_m / max(med, 1e-3)
-        inl = res <= cfg.outlier_k * max(1.4826 * float(np.median(res)), floor)
+        inl = res <= cfg.outlier_k * max(1.4826 * median(res), floor)
         if not inl.all():
             if int(np.count_nonzero(inl)) < cfg.poly_order + 4:
                 return

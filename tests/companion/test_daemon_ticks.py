@@ -51,6 +51,7 @@ class _FakeLink:
         self.stats = SimpleNamespace(rx=0, tx=0, bad_data=0, bad_signature=0)
         self.alive = True
         self.setpoints: list[int] = []
+        self.vision: list[int] = []
 
     def is_link_alive(self) -> bool:
         return self.alive
@@ -60,6 +61,9 @@ class _FakeLink:
 
     def send_attitude_target(self, time_boot_ms: int, *args: Any, **kw: Any) -> None:
         self.setpoints.append(time_boot_ms)
+
+    def send_vision_position_estimate(self, usec: int, *args: Any, **kw: Any) -> None:
+        self.vision.append(usec)
 
     def telemetry(self, time_boot_ms: int, now_s: float) -> None:
         """A LOCAL_POSITION_NED stamped ``time_boot_ms`` arrives at local time ``now_s``."""
@@ -204,3 +208,20 @@ def test_a_refused_policy_sample_is_counted_in_the_status(
     doc = d.status_document()
     assert doc["loop"]["policy_faults"] == 1
     assert doc["mocap"]["duplicates"] == 0 and doc["mocap"]["ignored"] == 0
+
+
+def test_external_vision_follows_mocap_time_at_the_configured_rate(
+    rig: tuple[Daemon, _FakeLink, _Clock],
+) -> None:
+    d, link, clock = rig
+    _fly_frames(d, link, clock, 1000, telemetry_every=8)  # 4 s of 250 Hz frames
+    rate = d.cfg.link.vision_rate_hz
+    assert abs(len(link.vision) - 4.0 * rate) <= 1
+    assert link.vision == sorted(link.vision) and link.vision[0] == round(PERIOD_S * 1e6)
+    gaps_s = np.diff(link.vision) / 1e6
+    assert gaps_s.max() <= 1.0 / rate + PERIOD_S + 1e-9  # never more than a frame late
+    # after a gap in the frames the stream restarts at the next frame
+    link.vision.clear()
+    sent = d.counters["vision"]
+    d._on_frame(_frame(2000, 8.0, clock.now_s + 4.0))
+    assert link.vision == [8_000_000] and d.counters["vision"] == sent + 1

@@ -1,0 +1,82 @@
+"""Rolling windows and their robust statistics, against a deque and np.median as the oracle."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from policies.window import RollingWindow, median, robust_location
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+@given(st.lists(finite, min_size=1, max_size=400))
+def test_median_equals_numpy_bit_for_bit(values: list[float]) -> None:
+    a = np.array(values)
+    assert median(a) == float(np.median(a))
+
+
+def test_median_of_an_empty_window_is_an_error() -> None:
+    with pytest.raises(ValueError, match="empty"):
+        median(np.empty(0))
+
+
+def test_robust_location_is_median_and_floored_mad() -> None:
+    a = np.array([1.0, 2.0, 3.0, 4.0, 100.0])
+    med, spread = robust_location(a, 0.0)
+    assert med == 3.0 and spread == pytest.approx(1.4826 * 1.0)
+    assert robust_location(np.full(9, 0.5), 1e-3) == (0.5, 1e-3)
+
+
+@settings(max_examples=200)
+@given(
+    st.integers(1, 40),
+    st.lists(st.tuples(st.sampled_from(["append", "drop", "clear"]), finite), max_size=300),
+)
+def test_bounded_window_behaves_like_a_deque_with_maxlen(
+    maxlen: int, ops: list[tuple[str, float]]
+) -> None:
+    w, ref = RollingWindow(maxlen=maxlen), deque[float](maxlen=maxlen)
+    for op, x in ops:
+        if op == "append":
+            w.append(x)
+            ref.append(x)
+        elif op == "drop" and ref:
+            w.drop_front()
+            ref.popleft()
+        elif op == "clear":
+            w.clear()
+            ref.clear()
+        assert len(w) == len(ref) and bool(w) == bool(ref)
+        assert w.values.tolist() == list(ref)
+        if ref:
+            assert w.first() == ref[0] and w.last() == ref[-1]
+
+
+@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=600), st.floats(0.0, 1.0))
+def test_unbounded_rows_grow_and_drop_older_by_time(steps: list[float], keep: float) -> None:
+    w = RollingWindow(width=3, capacity=4)
+    t, ts = 0.0, []
+    for dt in steps:
+        t += dt + 1e-3  # strictly increasing, as the estimators' frames are
+        w.append(np.array([t, 2.0 * t, -t]))
+        ts.append(t)
+    assert len(w) == len(ts) and w.values[:, 0].tolist() == ts
+    np.testing.assert_array_equal(w.values[:, 1], 2.0 * w.values[:, 0])
+    cutoff = t - keep
+    w.drop_older(0, cutoff)
+    assert w.values[:, 0].tolist() == [x for x in ts if x >= cutoff]
+
+
+def test_empty_window_has_no_first_or_last() -> None:
+    w = RollingWindow(maxlen=3)
+    with pytest.raises(IndexError):
+        w.first()
+    with pytest.raises(IndexError):
+        w.last()
+    with pytest.raises(ValueError, match="maxlen"):
+        RollingWindow(maxlen=0)
