@@ -371,9 +371,9 @@ class LogsConfig:
     tlog: bool = True
     framelog: bool = True
     flush_interval_s: float = 0.05
-    """A SIGKILL loses about this much of the per-frame log at worst: a row waits up to
-    half of it in the daemon's queue and up to half in the writer's block (plus the
-    loop's scheduling delay; the default keeps the loss well under 100 ms)."""
+    """A SIGKILL loses about this much of the logs at worst: the .tlog's and the per-frame
+    log's writer threads write what was buffered every half of it (plus the thread's
+    scheduling delay; the default keeps the loss well under 100 ms)."""
 
     def __post_init__(self) -> None:
         require(0 < self.flush_interval_s <= 1.0, "flush_interval_s", "must be in (0, 1] s")

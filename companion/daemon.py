@@ -7,9 +7,11 @@ vehicle's lockstep relies on; after the setpoint, the same callback forwards the
 drone's pose to the autopilot as VISION_POSITION_ESTIMATE at ``link.vision_rate_hz``
 of mocap time), ``supervisor``
 (runs the slow commands the phase asks for: preflight checks, OFFBOARD + arm,
-land, disarm), ``mocap`` (frame rate and staleness for the status),
-``log-writer`` (per-frame rows to the columnar log, off the control path) and
-``status`` (JSON snapshots for the dashboard). The link's receive path is its
+land, disarm), ``mocap`` (frame rate and staleness for the status) and
+``status`` (JSON snapshots for the dashboard). Each frame's row goes to the columnar
+log from the control callback once its setpoint has left; the log's own writer
+thread (and the .tlog's) turn rows into blocks on the disk every
+``logs.flush_interval_s`` / 2, off the event loop. The link's receive path is its
 datagram protocol and its HEARTBEAT task lives in :class:`MavlinkLink`.
 
 Time: the loop runs on mocap time. While no frame arrives the control task ticks
@@ -134,9 +136,6 @@ class Daemon:
         self.install_signal_handlers = install_signal_handlers
         self.link: MavlinkLink | MavsdkLink | None = None
         self.mocap: NatNetClient | None = None
-        self._rows: deque[dict[str, float] | tuple[StepOutput, int, bool, float]] = deque(
-            maxlen=8192
-        )
         self._framelog: FrameLogWriter | None = None
         self._tlog: TlogWriter | None = None
         self._done = asyncio.Event()
@@ -179,7 +178,9 @@ class Daemon:
         if self.run_dir is None:
             return
         if self.cfg.logs.tlog:
-            self._tlog = TlogWriter(self.run_dir / "flight.tlog").start()
+            self._tlog = TlogWriter(
+                self.run_dir / "flight.tlog", min(0.05, self.cfg.logs.flush_interval_s / 2)
+            ).start()
         if self.cfg.logs.framelog:
             meta = {"policy": self.pipeline.runner.manifest.name, "mode": self.cfg.policy.mode.value,
                     "phases": [p.value for p in Phase]}  # fmt: skip
@@ -219,7 +220,6 @@ class Daemon:
                     tg.create_task(self._control_loop(), name="control")
                     tg.create_task(self._supervisor_loop(), name="supervisor")
                     tg.create_task(self._mocap_loop(), name="mocap")
-                    tg.create_task(self._log_writer_loop(), name="log-writer")
                     if status_pub is not None:
                         tg.create_task(self._status_loop(status_pub), name="status")
                     while not self._done.is_set():  # bounded waits, the mission is not
@@ -270,7 +270,6 @@ class Daemon:
             await self.mocap.close()
         if link is not None:
             await link.close()
-        self._drain_rows()
         if self._framelog is not None:
             await asyncio.to_thread(self._framelog.close)
         if self._tlog is not None:
@@ -378,7 +377,8 @@ class Daemon:
             self.latency_phases.append(out.decision.phase)
         if out.policy_fault:  # counted and logged by the pipeline; the supervisor aborts
             self.counters["policy_faults"] += 1
-        self._rows.append((out, inp.frame_number, synthetic, compute_s))
+        if self._framelog is not None:  # after the setpoint left; the writer thread does the I/O
+            self._framelog.write(step_row(out, inp.frame_number, synthetic, compute_s))
         if out.decision.phase is not before:
             self.phase_history.append((out.t_s, out.decision.phase))
             reason = out.decision.reason.message if out.decision.reason else ""
@@ -495,19 +495,6 @@ class Daemon:
             if f is not None and math.isfinite(last_t) and f.timestamp_s > last_t:
                 self._mocap_rate_hz = (n - last_n) / (f.timestamp_s - last_t)
             last_n, last_t = n, (f.timestamp_s if f is not None else math.nan)
-
-    def _drain_rows(self) -> None:
-        while self._rows:
-            item = self._rows.popleft()
-            if self._framelog is not None and isinstance(item, tuple):
-                self._framelog.write(step_row(*item))
-
-    async def _log_writer_loop(self) -> None:
-        """Rows to the columnar log in batches, every ``logs.flush_interval_s`` / 2."""
-        period_s = self.cfg.logs.flush_interval_s / 2
-        while True:
-            await asyncio.sleep(period_s)
-            self._drain_rows()
 
     def status_document(self) -> dict[str, Any]:
         """The status snapshot (see :mod:`companion.status`)."""

@@ -8,10 +8,10 @@ fired within ``COM_OF_LOSS_T`` of the kill and its action within
 ``.tlog`` (read by pymavlink) and ``frames.hlf`` parse to their last complete
 record, the frame numbers without a hole, and the oldest frame missing from each
 log was at most 100 ms old at the kill. The companion runs with
-``logs.flush_interval_s: 0.05`` (the default): its frame rows pass two buffers (drained
-every half interval, written as a block every half interval), so the former default of
-0.1 s put the worst case right at 100 ms (measured 85-103 ms by ``companion faults``). (The writers alone are tested in
-``tests/companion/test_logs.py``.)
+``logs.flush_interval_s: 0.05`` (the default): each log's writer thread wakes every half
+interval and writes what the control loop buffered since (the frame rows used to pass a
+second, event-loop buffer as well, which under load put the worst case past 100 ms). (The
+writers alone are tested in ``tests/companion/test_logs.py``.)
 """
 
 from __future__ import annotations

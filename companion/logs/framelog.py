@@ -8,10 +8,12 @@ File layout (little-endian)::
             payload = cols x rows float64, each column contiguous
 
 The schema (column names) is fixed when the file opens. :meth:`FrameLogWriter.write`
-runs on the event loop and only puts a tuple on a bounded queue (a full queue drops the
-row and counts it); a writer thread turns the rows into one block at least every
-``block_period_s`` (20 ms by default) and hands it to the kernel, so a SIGKILL loses at
-most the rows of the last ~100 ms. :func:`read_framelog` returns every complete block
+runs on the event loop and only appends a tuple to a bounded buffer (a full buffer drops
+the row and counts it); a writer thread wakes every ``block_period_s`` (20 ms by
+default), takes every buffered row as one block and hands it to the kernel, so a
+SIGKILL loses at most the rows of the last period or two. The thread wakes on its
+period, never per row: a wake-up per row would make it contend for the GIL with the
+control loop 250 times a second (and, at a lockstep simulation's pace, far more). :func:`read_framelog` returns every complete block
 as numpy columns and stops quietly at a torn or corrupt tail.
 """
 
@@ -21,10 +23,8 @@ import asyncio
 import json
 import math
 import os
-import queue
 import struct
 import threading
-import time
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -87,7 +87,9 @@ class FrameLogWriter:
         self.meta = dict(meta or {})
         self.block_period_s = block_period_s
         self.max_block_rows = max_block_rows
-        self._queue: queue.Queue[tuple[float, ...]] = queue.Queue(maxsize=queue_rows)
+        self.queue_rows = queue_rows
+        self._pending: list[tuple[float, ...]] = []
+        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._fd: int | None = None
@@ -122,37 +124,22 @@ class FrameLogWriter:
         except (TypeError, ValueError):
             bad = next(c for c in self.columns if not _is_number(row.get(c, _NAN)))
             raise ValueError(f"frame log column {bad!r}: {row[bad]!r} is not a number") from None
-        try:
-            self._queue.put_nowait(values)
-        except queue.Full:
-            self._dropped += 1
-            return False
+        with self._lock:
+            if len(self._pending) >= self.queue_rows:
+                self._dropped += 1
+                return False
+            self._pending.append(values)
         return True
 
     def _run(self) -> None:
-        while not self._stop.is_set():
-            self._write_block(self._collect(time.monotonic() + self.block_period_s))
+        while not self._stop.wait(self.block_period_s):
+            self._write_block(self._drain())
         self._write_block(self._drain())
 
-    def _collect(self, deadline: float) -> list[tuple[float, ...]]:
-        rows: list[tuple[float, ...]] = []
-        while len(rows) < self.max_block_rows:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                break
-            try:
-                rows.append(self._queue.get(timeout=remaining))
-            except queue.Empty:
-                break
-        return rows
-
     def _drain(self) -> list[tuple[float, ...]]:
-        rows: list[tuple[float, ...]] = []
-        while True:
-            try:
-                rows.append(self._queue.get_nowait())
-            except queue.Empty:
-                return rows
+        with self._lock:
+            rows, self._pending = self._pending, []
+        return rows
 
     def _write_block(self, rows: list[tuple[float, ...]]) -> None:
         if not rows or self._fd is None:
