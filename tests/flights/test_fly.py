@@ -53,3 +53,32 @@ def test_fly_refuses_bad_input(tmp_path: Path) -> None:
     good = Path(__file__).parents[2] / "flights" / "ci_smoke.yaml"
     assert main(["fly", str(good)]) == 2  # no --sim: nothing to fly against
     assert main(["fly", str(good), str(good), "--sim"]) == 2  # the same campaign twice
+
+
+def test_a_lockstep_trial_is_repeatable_frame_for_frame(tmp_path: Path) -> None:
+    """The same trial twice (mock vehicle + real daemon over loopback, lockstep, one seed):
+    the companion's frame logs agree in every column but its own compute time."""
+    import asyncio
+
+    import numpy as np
+
+    from companion.logs.framelog import read_framelog
+    from flights.spec import parse_campaign
+    from flights.trial import TrialJob, fly_trial
+
+    zoo = tmp_path / "zoo"
+    make_artifact(zoo, name="tiny_accel")
+    spec = parse_campaign({
+        "schema_version": 1, "name": "again", "policy": "tiny_accel", "policy_dir": str(zoo),
+        "cables_m": [0.5], "trials": 1, "seed": 11, "mocap_noise_m": 0.0005,
+    })  # fmt: skip
+    logs = []
+    for rep in range(2):
+        run = tmp_path / f"run{rep}"
+        result = asyncio.run(fly_trial(TrialJob(spec, 0, 0.5, 0.062, 11, run_dir=run)))
+        assert result.outcome == "landed", result.outcome
+        logs.append(read_framelog(next(run.rglob("frames.hlf"))).columns)
+    a, b = logs
+    assert a.keys() == b.keys() and len(a["frame"]) > 2000
+    for name in a.keys() - {"compute_s"}:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
