@@ -273,7 +273,10 @@ class MissionConfig:
     settle_dwell_s: float = 0.5
     """...for a full swing period 2 pi sqrt(l/g), and at least this long."""
     settle_timeout_s: float = 20.0
-    """Abort (hold, land) when the swing does not settle in time."""
+    """Abort (hold, land) when the swing does not settle in time..."""
+    settle_timeout_periods: float = 15.0
+    """...which is at least this many swing periods 2 pi sqrt(l/g) (a longer cable swings,
+    and its swing decays, more slowly: 21 s at 0.5 m, 42 s at 2 m)."""
     swing_duration_tau: float = 25.0
     """Length of the policy phase in normalized time (physical: x sqrt(l/g))."""
     hold_s: float = 2.0
@@ -289,6 +292,11 @@ class MissionConfig:
         require(self.settle_swing_rad > 0, "settle_swing_rad", "must be > 0")
         require(self.settle_dwell_s >= 0, "settle_dwell_s", "must be >= 0")
         require(self.settle_timeout_s > 0, "settle_timeout_s", "must be > 0")
+        require(
+            0 <= self.settle_timeout_periods <= 1000,
+            "settle_timeout_periods",
+            f"must be in [0, 1000], got {self.settle_timeout_periods}",
+        )
         require(self.swing_duration_tau > 0, "swing_duration_tau", "must be > 0")
         require(self.hold_s >= 0, "hold_s", "must be >= 0")
         require(self.arrive_radius_m > 0, "arrive_radius_m", "must be > 0")

@@ -51,6 +51,7 @@ from companion.setpoints import (
     swing_reference_accel,
     trajectory_setpoint,
     transfer_accel,
+    transfer_gains_for,
 )
 from companion.supervisor import (
     AbortReason,
@@ -152,6 +153,7 @@ def supervisor_params_from(cfg: CompanionConfig, runner: PolicyRunner) -> Superv
         settle_swing_rad=m.settle_swing_rad,
         settle_dwell_s=m.settle_dwell_s,
         settle_timeout_s=m.settle_timeout_s,
+        settle_timeout_periods=m.settle_timeout_periods,
         swing_duration_tau=m.swing_duration_tau,
         hold_s=m.hold_s,
         stale_frames_hold=s.stale_frames_hold,
@@ -347,17 +349,18 @@ class FlightPipeline:
             assert s.start_ned_m is not None
             extra = None
             l_cfg = self.cfg.vehicle.cable_length_m
+            l_now = est.cable_length_m if est.cable_length_valid else l_cfg
             if phase is Phase.SETTLE and not est.cable_length_valid:
                 # no cable length yet (the dynamic estimator needs a swing): excite the
                 # pendulum at its expected frequency until the estimate is valid
                 omega = math.sqrt(G_M_S2 / l_cfg)
                 extra = EXCITE_ACC_M_S2 * math.sin(omega * (t - s.phase_since_t_s)) * self.axis_ned
             elif est.swing_valid:
-                l = est.cable_length_m if est.cable_length_valid else l_cfg
                 extra = swing_damping_accel(
-                    est.swing_rate_rad_s, self.axis_ned, l, self.transfer_gains.swing_damping
+                    est.swing_rate_rad_s, self.axis_ned, l_now, self.transfer_gains.swing_damping
                 )
-            mem.acc_ned_m_s2 = transfer_accel(ref, s.start_ned_m, self.transfer_gains, extra)
+            gains = transfer_gains_for(self.transfer_gains, l_now)
+            mem.acc_ned_m_s2 = transfer_accel(ref, s.start_ned_m, gains, extra)
             return self._position(ref), None
         if phase is Phase.SWING and mem.swing is not None:
             return self._swing(est, sample)

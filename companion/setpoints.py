@@ -26,7 +26,7 @@ companion stops).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -91,6 +91,19 @@ class TransferGains:
     max_acc_m_s2: float = 2.0
     swing_damping: float = 0.5
     """Damping ratio added to the pendulum (``a = -2 zeta omega_l l theta'``); 0 = none."""
+    omega_per_swing: float = 0.35
+    """With swing damping, the natural frequency is at most this fraction of the pendulum's
+    ``sqrt(g/l)``: a reference that pulls back near the pendulum's own frequency cancels
+    the damping (at 2 m and 1.6 rad/s the swing decayed with a damping ratio of 0.03, not
+    0.5). The same fraction for every l keeps the manoeuvre homogeneous."""
+
+
+def transfer_gains_for(gains: TransferGains, cable_length_m: float, g_m_s2: float = G_M_S2) -> TransferGains:
+    """``gains`` with the natural frequency capped at ``omega_per_swing * sqrt(g/l)``."""
+    if gains.swing_damping <= 0.0 or not (math.isfinite(cable_length_m) and cable_length_m > 0.0):
+        return gains
+    cap = gains.omega_per_swing * math.sqrt(g_m_s2 / cable_length_m)
+    return gains if gains.omega_rad_s <= cap else replace(gains, omega_rad_s=cap)
 
 
 # --------------------------------------------------------------------------- reference

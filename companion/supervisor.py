@@ -96,6 +96,8 @@ class SupervisorParams:
     """Both swing angles below this for a full swing period (and ``settle_dwell_s``) = settled."""
     settle_dwell_s: float = 0.5
     settle_timeout_s: float = 20.0
+    settle_timeout_periods: float = 0.0
+    """The settle timeout is at least this many swing periods of the measured cable."""
     swing_duration_tau: float = 25.0
     hold_s: float = 2.0
     stale_frames_hold: int = 25
@@ -371,7 +373,9 @@ def derive_event(
             if bad is not None:
                 return Event.ABORT, bad[0], bad[1]
             return Event.SETTLED, None, ""
-        if since > p.settle_timeout_s:
+        l_m = s.cable_length_m if math.isfinite(s.cable_length_m) and s.cable_length_m > 0 else 0.0
+        period_s = 2.0 * math.pi * math.sqrt(l_m / p.g_m_s2)
+        if since > max(p.settle_timeout_s, p.settle_timeout_periods * period_s):
             return Event.ABORT, AbortReason.TIMEOUT, "the swing did not settle"
         return None
     if ph is Phase.SWING:

@@ -30,6 +30,7 @@ from companion.setpoints import (
     thrust_to_attitude,
     trajectory_setpoint,
     transfer_accel,
+    transfer_gains_for,
 )
 from policies.models import (
     G_M_S2,
@@ -189,3 +190,37 @@ def test_attitude_setpoint_hover_and_force() -> None:
     )
     assert low.thrust_nd > 0.5
     assert tilt_rad(low.q_wxyz) == pytest.approx(0.0, abs=1e-9)
+
+
+def _settle_amplitude(gains: TransferGains, l_m: float, seconds: float) -> float:
+    """The largest swing over the last 2 periods when the drone flies the transfer reference
+    to where it already is (eq:qq2, acceleration input) from a 0.12 rad swing."""
+    p = DriverLoadParams(l_m=l_m)
+    x = np.array([[0.12, 0.0, 0.0, 0.0]])
+    dt, period = 0.004, 2.0 * math.pi * math.sqrt(l_m / G_M_S2)
+    tail = []
+    for k in range(int(seconds / dt)):
+        ref = _ref([x[0, 2], 0.0, 0.0], [x[0, 3], 0.0, 0.0])
+        extra = swing_damping_accel(np.array([x[0, 1], 0.0]), AXIS, l_m, gains.swing_damping)
+        a = transfer_accel(ref, np.zeros(3), transfer_gains_for(gains, l_m), extra)[0]
+        x = rk4_step(driver_load_accel_rhs, x, np.array([a]), dt, p)
+        if k * dt >= seconds - 2.0 * period:
+            tail.append(abs(float(x[0, 0])))
+    return max(tail)
+
+
+def test_transfer_gains_keep_the_swing_damping_at_any_cable_length() -> None:
+    gains = TransferGains()
+    # the reference's pull is capped at 0.35 sqrt(g/l): 1.55 rad/s at 0.5 m, 0.77 at 2 m
+    assert transfer_gains_for(gains, 0.3).omega_rad_s == gains.omega_rad_s
+    assert transfer_gains_for(gains, 0.5).omega_rad_s == pytest.approx(0.35 * math.sqrt(G_M_S2 / 0.5))
+    assert transfer_gains_for(gains, 2.0).omega_rad_s == pytest.approx(0.35 * math.sqrt(G_M_S2 / 2.0))
+    assert transfer_gains_for(TransferGains(swing_damping=0.0), 2.0).omega_rad_s == gains.omega_rad_s
+    assert transfer_gains_for(gains, math.nan) is gains
+    # in normalized time the settling is the same for 0.5 m and 2 m (homogeneous) ...
+    short = _settle_amplitude(gains, 0.5, 10.0 * 2.0 * math.pi * math.sqrt(0.5 / G_M_S2))
+    long = _settle_amplitude(gains, 2.0, 10.0 * 2.0 * math.pi * math.sqrt(2.0 / G_M_S2))
+    assert long < 0.01 and short < 0.01
+    # ... where an uncapped 1.6 rad/s reference near the 2 m pendulum's 2.2 rad/s cancels it
+    uncapped = TransferGains(omega_per_swing=math.inf)
+    assert _settle_amplitude(uncapped, 2.0, 10.0 * 2.0 * math.pi * math.sqrt(2.0 / G_M_S2)) > 3 * long

@@ -496,3 +496,21 @@ def test_start_outside_the_fence_is_refused(sup_params: SupervisorParams) -> Non
         and s.abort is AbortReason.GEOFENCE
         and "outside the fence" in s.abort_detail
     )
+
+
+def test_settle_timeout_scales_with_the_swing_period() -> None:
+    """A 2 m cable's swing is twice as slow as a 0.5 m one's: so is its settle timeout."""
+    p = make_supervisor_params(settle_timeout_s=1.0, settle_timeout_periods=2.0)
+    period_2m = 2.0 * math.pi * math.sqrt(2.0 / p.g_m_s2)  # 2.84 s: 2 periods = 5.7 s
+    swinging = {"swing": (0.1, 0.0), "cable_length_m": 2.0}
+    s = in_phase(Phase.SETTLE, cable_length_m=2.0)
+    s, phases = run(s, p, 0.0, int((2.0 * period_2m - 0.1) / DT), **swinging)
+    assert set(phases) == {Phase.SETTLE}
+    s, phases = run(s, p, 2.0 * period_2m - 0.1, int(0.2 / DT), **swinging)
+    assert phases[-1] is Phase.HOLD and s.abort is AbortReason.TIMEOUT
+    # a short cable keeps the floor of settle_timeout_s (2 periods of 1 cm = 0.4 s < 1 s)
+    s = in_phase(Phase.SETTLE, cable_length_m=0.01)
+    s, phases = run(s, p, 0.0, int(0.9 / DT), swing=(0.1, 0.0), cable_length_m=0.01)
+    assert set(phases) == {Phase.SETTLE}
+    s, phases = run(s, p, 0.9, int(0.2 / DT), swing=(0.1, 0.0), cable_length_m=0.01)
+    assert phases[-1] is Phase.HOLD and s.abort is AbortReason.TIMEOUT
