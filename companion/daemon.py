@@ -162,6 +162,9 @@ class Daemon:
         self._mocap_rate_hz = math.nan
         self._stop_deadline: float | None = None
         self.exit_reason = ""
+        self._heartbeats_seen = 0
+        self._heartbeat_mocap_t_s = -math.inf
+        """Mocap time of the frame at which the latest vehicle HEARTBEAT was first seen."""
         self._vision_period_s = 1.0 / cfg.link.vision_rate_hz
         self._vision_next_t_s = -math.inf
 
@@ -288,6 +291,9 @@ class Daemon:
         v = self.link.status.value
         if v is not None and v.local_time_boot_ms > 0:  # stamped telemetry (not MAVSDK's)
             self._autopilot_offset.update(frame.timestamp_s, v.local_time_boot_ms / 1000.0)
+        if v is not None and v.heartbeats != self._heartbeats_seen:
+            self._heartbeats_seen = v.heartbeats
+            self._heartbeat_mocap_t_s = frame.timestamp_s
         self._guarded(frame_input(frame), frame.recv_time_s, synthetic=False)
         self._forward_vision(frame)
 
@@ -308,9 +314,20 @@ class Daemon:
         landed = v.landed_state is LandedState.ON_GROUND or (
             v.landed_state is LandedState.UNDEFINED and not v.is_armed
         )
-        return VehicleView(
-            self.link.is_link_alive(), v.is_armed, v.mode is FlightMode.OFFBOARD, landed
-        )
+        return VehicleView(self._link_alive(), v.is_armed, v.mode is FlightMode.OFFBOARD, landed)
+
+    def _link_alive(self) -> bool:
+        """A vehicle HEARTBEAT within ``link.link_lost_after_s``, on the link's clock and on
+        mocap time (the last frame's stamp against the frame at which the last heartbeat
+        was first seen). On a vehicle the two clocks run together; against a lockstep
+        simulation only mocap time does, and a lost link must be noticed after the same
+        simulated seconds however fast the simulation runs."""
+        assert self.link is not None
+        if not self.link.is_link_alive():
+            return False
+        if not math.isfinite(self._heartbeat_mocap_t_s):  # no frame since the first heartbeat
+            return True
+        return self._frame_t_s - self._heartbeat_mocap_t_s <= self.cfg.link.link_lost_after_s
 
     def _synthetic_input(self) -> FrameInput | None:
         """A tick without a frame, or None when no tick is due.

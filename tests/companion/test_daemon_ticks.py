@@ -225,3 +225,29 @@ def test_external_vision_follows_mocap_time_at_the_configured_rate(
     sent = d.counters["vision"]
     d._on_frame(_frame(2000, 8.0, clock.now_s + 4.0))
     assert link.vision == [8_000_000] and d.counters["vision"] == sent + 1
+
+
+def test_the_link_is_lost_after_link_lost_after_s_of_mocap_time(
+    rig: tuple[Daemon, _FakeLink, _Clock],
+) -> None:
+    """A lockstep simulation free-runs while the link is down: seconds of simulated time in
+    a fraction of wall time. The heartbeat's age is judged on mocap time as well."""
+    d, link, clock = rig
+    link.status.value = replace(link.status.value, heartbeats=1)
+    lost_after = d.cfg.link.link_lost_after_s
+    n = round(lost_after / PERIOD_S)
+    for k in range(1, 2 * n + 1):
+        t = k * PERIOD_S
+        clock.now_s = 100.0 + 0.1 * t  # wall time: a tenth of mocap time (the link's clock)
+        if k <= n // 2:  # heartbeats for the first half second ... then none
+            link.status.value = replace(link.status.value, heartbeats=1 + k // 250)
+        d._on_frame(_frame(k, t, clock.now_s))
+        view = d._vehicle_view()
+        if k <= n:
+            assert view.link_up, k  # within link_lost_after_s of the last new heartbeat
+    assert not d._vehicle_view().link_up  # link.is_link_alive() (wall clock) is still True
+    assert link.is_link_alive()
+    # the link returns: the next heartbeat counts from its frame
+    link.status.value = replace(link.status.value, heartbeats=link.status.value.heartbeats + 1)
+    d._on_frame(_frame(2 * n + 1, (2 * n + 1) * PERIOD_S, clock.now_s))
+    assert d._vehicle_view().link_up
