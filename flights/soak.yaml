@@ -1,5 +1,5 @@
 # Soak (issue 9): about 2.5 simulated hours of lockstep trials with random faults, in one process.
-# Run:  python -m flights.soak flights/soak.yaml --json soak.json      (about an hour of wall time)
+# Run:  python -m flights.soak flights/soak.yaml --json soak.json      (46 min of wall time here)
 # Each trial draws 1 to 3 faults from `faults` (the pool) with a generator seeded by `seed`: kind and
 # value kept, a random flight phase, the duration scaled by a factor in [0.5, 2] (flights/soak.py).
 # `companion fly flights/soak.yaml --sim` would instead apply the whole pool to every trial.
