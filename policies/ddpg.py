@@ -199,6 +199,7 @@ class DDPGAgent:
             p.requires_grad_(False)
         self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        self._critic_params: list[torch.Tensor] = [*self.critic.parameters()]
         self._online: list[torch.Tensor] = [*self.actor.parameters(), *self.critic.parameters()]
         self._target: list[torch.Tensor] = [*self.actor_t.parameters(),
                                             *self.critic_t.parameters()]
@@ -220,10 +221,16 @@ class DDPGAgent:
         self.opt_c.zero_grad(set_to_none=True)
         loss_c.backward()  # type: ignore[no-untyped-call]
         self.opt_c.step()
+        # the actor's step differentiates through the critic but never needs the critic's
+        # own weight gradients: frozen for it, the backward pass skips those products
+        for p in self._critic_params:
+            p.requires_grad_(False)
         loss_a = -self.critic(obs, self.actor(obs[:, : self.k])).mean()
         self.opt_a.zero_grad(set_to_none=True)
         loss_a.backward()
         self.opt_a.step()
+        for p in self._critic_params:
+            p.requires_grad_(True)
         with torch.no_grad():
             torch._foreach_lerp_(self._target, self._online, self.cfg.tau)
         return float(loss_c.detach()), float(loss_a.detach())
