@@ -49,6 +49,8 @@ LINK_FAULT_LOCKSTEP_TIMEOUT_S = 0.05
 
 KILL_AFTER_PHASE_S = 1.0
 """A ``kill_companion`` at a phase fires this long after the phase began (mid-swing)."""
+FORWARD_CHAIN = ("takeoff", "go_to_start", "settle", "swing")
+"""Phases each reachable only through the one before it (aborts leave the chain for hold)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -172,9 +174,9 @@ class FaultDriver:
             if not math.isfinite(a.started_s):
                 if f.at_s is not None:
                     due = f.at_s
-                elif f.at_phase in self._phase_seen:
+                elif (seen_t := self._phase_first_seen(f.at_phase)) is not None:
                     delay = KILL_AFTER_PHASE_S if f.kind in PROCESS_KINDS else 0.0
-                    due = self._phase_seen[f.at_phase] + delay
+                    due = seen_t + delay
                 else:
                     continue
                 if t_s + 1e-9 < due:
@@ -192,6 +194,18 @@ class FaultDriver:
                 a.abort, a.abort_t_s = abort, t_s
         if self._dropouts_on:
             self._free_run()
+
+    def _phase_first_seen(self, phase: str | None) -> float | None:
+        """When ``phase`` was first seen at a frame; for a phase of the mission's forward chain
+        that passed between two frames (a go-to-start that is already there), when the next
+        phase of the chain was (only reachable through it). None: not reached."""
+        if phase in self._phase_seen:
+            return self._phase_seen[phase]
+        if phase in FORWARD_CHAIN:
+            for later in FORWARD_CHAIN[FORWARD_CHAIN.index(phase) + 1 :]:
+                if later in self._phase_seen:
+                    return self._phase_seen[later]
+        return None
 
     def _free_run(self) -> None:
         """Frames withheld: pace the lockstep vehicle as free-running (see the module docstring)."""

@@ -67,6 +67,29 @@ def test_driver_applies_at_phase_for_duration_and_observes() -> None:
     assert loss.started_s == pytest.approx(0.02) and math.isnan(loss.ended_s)
 
 
+def test_a_phase_passed_between_two_frames_still_triggers_its_fault() -> None:
+    """A go-to-start that is already at the start lasts less than a frame: its fault fires at
+    the first frame of the next phase of the chain, and never after an abort skipped it."""
+    v = _vehicle()
+    phase = ["takeoff"]
+    d = FaultDriver((FaultSpec("mocap_dropout", at_phase="go_to_start", duration_s=0.1),), v, lambda: phase[0])
+    for k in range(1, 51):
+        if k == 10:
+            phase[0] = "settle"  # go_to_start came and went between frames 9 and 10
+        d.on_frame(k * 0.004)
+    (r,) = d.reactions("idle")
+    assert r.started_s == pytest.approx(0.04) and r.phase_at_start == "settle"
+    v2 = _vehicle()
+    phase2 = ["takeoff"]
+    d2 = FaultDriver((FaultSpec("mocap_dropout", at_phase="go_to_start", duration_s=0.1),), v2, lambda: phase2[0])
+    for k in range(1, 51):
+        if k == 10:
+            phase2[0] = "hold"  # an abort in take-off: go_to_start never happens
+        d2.on_frame(k * 0.004)
+    (r2,) = d2.reactions("idle")
+    assert math.isnan(r2.started_s) and v2.faults.calls == []
+
+
 def test_driver_wraps_the_policy_for_nan_and_needs_a_process_to_kill() -> None:
     runner = SimpleNamespace(act=lambda obs: np.array([0.25]))
     d = FaultDriver((FaultSpec("nan_policy", at_phase="swing", duration_s=0.008),), _vehicle(), lambda: "swing",
