@@ -150,6 +150,7 @@ class Daemon:
             "send_errors": 0,
             "vision": 0,
             "policy_faults": 0,
+            "log_errors": 0,
         }
         self._last_frame: MocapFrame | None = None
         self._autopilot_offset = AutopilotClockOffset()
@@ -395,7 +396,12 @@ class Daemon:
         if out.policy_fault:  # counted and logged by the pipeline; the supervisor aborts
             self.counters["policy_faults"] += 1
         if self._framelog is not None:  # after the setpoint left; the writer thread does the I/O
-            self._framelog.write(step_row(out, inp.frame_number, synthetic, compute_s))
+            try:
+                self._framelog.write(step_row(out, inp.frame_number, synthetic, compute_s))
+            except ValueError:  # a row the schema refuses: counted, and the flight goes on
+                self.counters["log_errors"] += 1
+                if self.counters["log_errors"] == 1:
+                    log.exception("frame log row refused (counted in loop.log_errors)")
         if out.decision.phase is not before:
             self.phase_history.append((out.t_s, out.decision.phase))
             reason = out.decision.reason.message if out.decision.reason else ""

@@ -251,3 +251,18 @@ def test_the_link_is_lost_after_link_lost_after_s_of_mocap_time(
     link.status.value = replace(link.status.value, heartbeats=link.status.value.heartbeats + 1)
     d._on_frame(_frame(2 * n + 1, (2 * n + 1) * PERIOD_S, clock.now_s))
     assert d._vehicle_view().link_up
+
+
+def test_a_frame_log_that_refuses_rows_never_stops_the_control(
+    rig: tuple[Daemon, _FakeLink, _Clock],
+) -> None:
+    d, link, clock = rig
+
+    class _Refusing:
+        def write(self, row: object) -> bool:
+            raise ValueError("frame log row has columns outside the schema")
+
+    d._framelog = _Refusing()  # type: ignore[assignment]
+    _fly_frames(d, link, clock, 50, telemetry_every=8)
+    assert len(link.setpoints) == 50 and d.counters["log_errors"] == 50
+    assert d.counters["control_errors"] == 0 and not d._done.is_set()
