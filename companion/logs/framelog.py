@@ -13,8 +13,9 @@ the row and counts it); a writer thread wakes every ``block_period_s`` (20 ms by
 default), takes every buffered row as one block and hands it to the kernel, so a
 SIGKILL loses at most the rows of the last period or two. The thread wakes on its
 period, never per row: a wake-up per row would make it contend for the GIL with the
-control loop 250 times a second (and, at a lockstep simulation's pace, far more). :func:`read_framelog` returns every complete block
-as numpy columns and stops quietly at a torn or corrupt tail.
+control loop 250 times a second (and, at a lockstep simulation's pace, far more).
+:func:`read_framelog` returns every complete block as numpy columns and stops quietly at
+a torn or corrupt tail.
 """
 
 from __future__ import annotations
