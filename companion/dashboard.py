@@ -140,6 +140,15 @@ def _f(d: Mapping[str, Any], *keys: str) -> float:
     return float(cur)
 
 
+def _valid_f(status: Mapping[str, Any], key: str, valid_key: str) -> float:
+    """An estimate's value, NaN (a dash) while the daemon says it is not valid (e.g. the
+    dynamic length before the swing has excited it); a daemon without the flag: as is."""
+    est = status.get("estimate")
+    if isinstance(est, Mapping) and est.get(valid_key) is False:
+        return math.nan
+    return _f(status, "estimate", key)
+
+
 def _s(d: Mapping[str, Any], *keys: str) -> str:
     cur: Any = d
     for k in keys:
@@ -173,8 +182,8 @@ def vehicle_from_status(name: str, status: Mapping[str, Any]) -> VehicleRow:
         mocap_rate_hz=_f(status, "mocap", "rate_hz"),
         mocap_age_ms=1000.0 * _f(status, "mocap", "age_s"),
         loop_p99_ms=1000.0 * _f(status, "loop", "p99_s"),
-        cable_measured_m=_f(status, "estimate", "cable_geometric_m"),
-        cable_estimated_m=_f(status, "estimate", "cable_dynamic_m"),
+        cable_measured_m=_valid_f(status, "cable_geometric_m", "cable_geometric_valid"),
+        cable_estimated_m=_valid_f(status, "cable_dynamic_m", "cable_dynamic_valid"),
         swing_deg=math.degrees(swing) if math.isfinite(swing) else math.nan,
         phase=_s(status, "phase"),
         abort=_s(status, "abort") if status.get("abort") else "",

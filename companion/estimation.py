@@ -213,6 +213,9 @@ class Estimate:
     drone_stale_frames: int
     load_stale_frames: int
     load_pos_ned_m: Array
+    cable_geometric_valid: bool = False
+    """Whether each estimator's own length is valid (the dashboard shows only valid ones)."""
+    cable_dynamic_valid: bool = False
 
 
 def estimate_update(
@@ -225,6 +228,8 @@ def estimate_update(
     cable_length: tuple[float, float, bool] = (math.nan, math.nan, False),
     cable_geometric_m: float = math.nan,
     cable_dynamic_m: float = math.nan,
+    cable_geometric_valid: bool = False,
+    cable_dynamic_valid: bool = False,
 ) -> tuple[EstimatorState, Estimate]:
     """One frame: new filter state and the estimate at ``t_s``.
 
@@ -318,6 +323,8 @@ def estimate_update(
         drone_stale_frames=drone_stale,
         load_stale_frames=load_stale,
         load_pos_ned_m=np.asarray(load_pos_ned_m, dtype=np.float64) if load_ok else _NAN3,
+        cable_geometric_valid=bool(cable_geometric_valid),
+        cable_dynamic_valid=bool(cable_dynamic_valid),
     )
     return new_state, est
 

@@ -37,6 +37,8 @@ class CableReading:
     confidence: float
     geometric_m: float = math.nan
     dynamic_m: float = math.nan
+    geometric_valid: bool = False
+    dynamic_valid: bool = False
 
 
 class CableSource(Protocol):
@@ -108,7 +110,8 @@ class PoliciesCable:
         g = self.geometric.update(t_s, p, q, load_pos_ned_m)
         d = self.dynamic.update(t_s, p, q, load_pos_ned_m)
         c = g if self.source == "geometric" else d
-        return CableReading(c.length_m, c.sigma_m, c.is_valid, c.confidence, g.length_m, d.length_m)
+        return CableReading(c.length_m, c.sigma_m, c.is_valid, c.confidence, g.length_m, d.length_m,
+                            g.is_valid, d.is_valid)  # fmt: skip
 
 
 class Estimator:
@@ -146,6 +149,8 @@ class Estimator:
             (reading.length_m, reading.sigma_m, reading.is_valid),
             reading.geometric_m,
             reading.dynamic_m,
+            reading.geometric_valid,
+            reading.dynamic_valid,
         )
         self.last = est
         return est

@@ -168,6 +168,7 @@ def build_status(
             "swing_rad": e.swing_rad[0], "swing_across_rad": e.swing_rad[1],
             "swing_rate_rad_s": e.swing_rate_rad_s[0], "cable_length_m": e.cable_length_m,
             "cable_geometric_m": e.cable_length_geometric_m, "cable_dynamic_m": e.cable_length_dynamic_m,
+            "cable_geometric_valid": e.cable_geometric_valid, "cable_dynamic_valid": e.cable_dynamic_valid,
             "cable_valid": e.cable_length_valid, "mass_ratio": e.mass_ratio, "tilt_rad": e.tilt_rad,
         }  # fmt: skip
         if last.policy is not None:

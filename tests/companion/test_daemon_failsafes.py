@@ -143,6 +143,9 @@ async def test_sigterm_holds_lands_and_closes_the_logs(tmp_path: Path) -> None:
     assert last["link"]["alive"] is True and last["link"]["autopilot"] == "px4"
     assert last["abort"] == "operator_stop" and last["loop"]["p99_s"] > 0
     assert isinstance(last["estimate"]["cable_geometric_m"], float | None)
+    # a configured cable length: neither estimator runs, and neither estimate is called valid
+    assert last["estimate"]["cable_geometric_valid"] is False
+    assert last["estimate"]["cable_dynamic_valid"] is False
 
 
 async def test_cable_outside_validity_refuses_to_swing(tmp_path: Path) -> None:

@@ -129,6 +129,12 @@ async def test_full_lockstep_flight_reaches_the_target(tmp_path: Path) -> None:
     assert d.counters["send_errors"] == 0 and d.counters["vision"] > 0
     assert (tmp_path / "run" / "flight.tlog").stat().st_size > 0
     assert (tmp_path / "run" / "frames.hlf").stat().st_size > 0
+    # the markers measured the cable (the length the swing was flown with), and the estimate
+    # says the geometric reading is valid (what the dashboard shows; after landing it is the
+    # marker distance to the load lying beside the drone)
+    est = d.pipeline.estimator.last
+    assert est is not None and est.cable_geometric_valid
+    assert abs(d.pipeline.supervisor.cable_length_m - 0.5) < 0.01
 
 
 async def test_attitude_mode_flight(tmp_path: Path) -> None:

@@ -115,3 +115,12 @@ def test_dashboard_command_shows_a_published_status(tmp_path, capsys, monkeypatc
     assert result == [0]
     out = capsys.readouterr().out
     assert "settle" in out and "1 documents, 1 ignored" in out
+
+
+def test_an_estimate_the_daemon_calls_invalid_shows_a_dash():
+    """The dynamic length before the swing excited it (the RLS prior, e.g. 50 m) is not shown."""
+    status = {**STATUS, "estimate": {**STATUS["estimate"], "cable_dynamic_m": 50.0,
+                                     "cable_dynamic_valid": False, "cable_geometric_valid": True}}
+    row = vehicle_from_status("qdrone", status)
+    assert row.cable_measured_m == 0.7502 and math.isnan(row.cable_estimated_m)
+    assert "50.000" not in _text(DashboardSnapshot("t", (row,)))
