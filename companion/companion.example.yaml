@@ -57,7 +57,7 @@ mission:
   settle_swing_rad: 0.02      # settled: both swing angles below this ...
   settle_dwell_s: 0.5         # ... for a full swing period, and at least this long (the swing is actively damped)
   settle_timeout_s: 20.0      # give up (hold, land) when the swing has not settled after this long ...
-  settle_timeout_periods: 15.0  # ... or this many swing periods 2 pi sqrt(l/g), whichever is longer
+  settle_timeout_periods: 15.0  # ... or this many swing periods 2 pi sqrt(l/g), whichever is longer (go-to-start too)
   swing_duration_tau: 25.0    # policy phase, in normalized time (physical: x sqrt(l/g))
   hold_s: 2.0                 # hold before landing (also after an abort)
   arrive_radius_m: 0.05       # start point reached within this (and 0.1 m/s)

@@ -276,7 +276,8 @@ class MissionConfig:
     """Abort (hold, land) when the swing does not settle in time..."""
     settle_timeout_periods: float = 15.0
     """...which is at least this many swing periods 2 pi sqrt(l/g) (a longer cable swings,
-    and its swing decays, more slowly: 21 s at 0.5 m, 42 s at 2 m)."""
+    and its swing decays, more slowly: 21 s at 0.5 m, 42 s at 2 m); the go-to-start's
+    timeout (30 s) too, as it damps the swing on the way."""
     swing_duration_tau: float = 25.0
     """Length of the policy phase in normalized time (physical: x sqrt(l/g))."""
     hold_s: float = 2.0

@@ -97,7 +97,8 @@ class SupervisorParams:
     settle_dwell_s: float = 0.5
     settle_timeout_s: float = 20.0
     settle_timeout_periods: float = 0.0
-    """The settle timeout is at least this many swing periods of the measured cable."""
+    """The go-to-start and settle timeouts are at least this many swing periods of the measured
+    cable (both damp the swing, which decays at the pendulum's pace)."""
     swing_duration_tau: float = 25.0
     hold_s: float = 2.0
     stale_frames_hold: int = 25
@@ -247,6 +248,12 @@ def _settled(est: Estimate, p: SupervisorParams) -> bool:
     return est.swing_valid and bool(np.all(np.abs(est.swing_rad) < p.settle_swing_rad))
 
 
+def _swing_period_s(s: SupervisorState, p: SupervisorParams) -> float:
+    """``2 pi sqrt(l/g)`` of the cable the mission flies (0 while none is known)."""
+    l_m = s.cable_length_m if math.isfinite(s.cable_length_m) and s.cable_length_m > 0 else 0.0
+    return 2.0 * math.pi * math.sqrt(l_m / p.g_m_s2)
+
+
 def _settle_dwell_s(est: Estimate, p: SupervisorParams) -> float:
     """A full swing period ``2 pi sqrt(l/g)`` (and at least ``settle_dwell_s``): angles that stay
     small for a whole period mean a small amplitude, without differentiating noisy angles."""
@@ -356,7 +363,7 @@ def derive_event(
             return Event.ABORT, AbortReason.GEOFENCE, detail
         if _near(est.drone_pos_ned_m, s.start_ned_m, est.drone_vel_ned_m_s, p):
             return Event.AT_START, None, ""
-        if since > p.transfer_timeout_s:
+        if since > max(p.transfer_timeout_s, p.settle_timeout_periods * _swing_period_s(s, p)):
             return Event.ABORT, AbortReason.TIMEOUT, "go to start"
         return None
     if ph is Phase.SETTLE:
@@ -373,9 +380,7 @@ def derive_event(
             if bad is not None:
                 return Event.ABORT, bad[0], bad[1]
             return Event.SETTLED, None, ""
-        l_m = s.cable_length_m if math.isfinite(s.cable_length_m) and s.cable_length_m > 0 else 0.0
-        period_s = 2.0 * math.pi * math.sqrt(l_m / p.g_m_s2)
-        if since > max(p.settle_timeout_s, p.settle_timeout_periods * period_s):
+        if since > max(p.settle_timeout_s, p.settle_timeout_periods * _swing_period_s(s, p)):
             return Event.ABORT, AbortReason.TIMEOUT, "the swing did not settle"
         return None
     if ph is Phase.SWING:

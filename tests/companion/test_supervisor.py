@@ -514,3 +514,14 @@ def test_settle_timeout_scales_with_the_swing_period() -> None:
     assert set(phases) == {Phase.SETTLE}
     s, phases = run(s, p, 0.9, int(0.2 / DT), swing=(0.1, 0.0), cable_length_m=0.01)
     assert phases[-1] is Phase.HOLD and s.abort is AbortReason.TIMEOUT
+
+
+def test_go_to_start_timeout_scales_with_the_swing_period_too() -> None:
+    p = make_supervisor_params(transfer_timeout_s=1.0, settle_timeout_periods=2.0)
+    far = (START[0] + 3.0, START[1], START[2])  # never arrives
+    period_2m = 2.0 * math.pi * math.sqrt(2.0 / p.g_m_s2)
+    s = in_phase(Phase.GO_TO_START, cable_length_m=2.0)
+    s, phases = run(s, p, 0.0, int((2.0 * period_2m - 0.1) / DT), pos=far, cable_length_m=2.0)
+    assert set(phases) == {Phase.GO_TO_START}
+    s, phases = run(s, p, 2.0 * period_2m - 0.1, int(0.2 / DT), pos=far, cable_length_m=2.0)
+    assert phases[-1] is Phase.HOLD and s.abort is AbortReason.TIMEOUT
