@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from policies.models import G_M_S2
 from policies.rls import RlsState, rls_init, rls_update
-from policies.window import RollingWindow, median, robust_location
+from policies.window import RobustWindow, RollingWindow, median
 
 Array = NDArray[np.float64]
 
@@ -123,14 +123,12 @@ def _unit_quat(q: Array) -> Array | None:
     return q / norm
 
 
-def _is_outlier(
-    window: RollingWindow, dist: float, k: float, min_spread_m: float, min_samples: int
-) -> bool:
+def _is_outlier(window: RobustWindow, dist: float, k: float, min_samples: int) -> bool:
     """A distance farther than ``k`` robust sigmas from the window's median (once it has
     ``min_samples``; before that everything is accepted and filtered at estimate time)."""
     if len(window) < min_samples:
         return False
-    med, spread = robust_location(window.values, min_spread_m)
+    med, spread = window.stats()
     return abs(dist - med) > k * spread
 
 
@@ -194,9 +192,7 @@ class GeometricCableEstimator:
         self.config = config or GeometricCableConfig()
         self._frames = _FrameCounter()
         self._t = RollingWindow(maxlen=self.config.max_samples)
-        self._d = RollingWindow(maxlen=self.config.max_samples)
-        self._stats: tuple[float, float] | None = None
-        """Median and robust sigma of ``_d`` as it is now (None once it changed)."""
+        self._d = RobustWindow(self.config.max_samples, self.config.min_spread_m)
         self._n_inliers_total = 0
         self._last = CableEstimate(math.nan, math.inf, 0.0, False, math.nan, 0)
 
@@ -224,50 +220,34 @@ class GeometricCableEstimator:
             p, q, load = frame
             attach = attachment_point_ned(p, q, self.config.attach_offset_body_m)
             dist = float(np.linalg.norm(load - attach))
-            if self._is_outlier(dist):
+            if _is_outlier(self._d, dist, self.config.outlier_k, self.config.min_samples):
                 self._frames.n_rejected += 1
             else:
                 self._t.append(t)
                 self._d.append(dist)
-                self._stats = None
                 self._n_inliers_total += 1
         return self._estimate(t) if math.isfinite(t) else self._last
-
-    def _is_outlier(self, dist: float) -> bool:
-        """A distance farther than ``outlier_k`` robust sigmas from the window's median (once
-        it has ``min_samples``; before that everything is accepted and filtered at estimate
-        time). The window's statistics are the ones the last estimate computed, when the
-        window has not changed since (every frame but the first)."""
-        cfg = self.config
-        if len(self._d) < cfg.min_samples:
-            return False
-        if self._stats is None:
-            self._stats = robust_location(self._d.values, cfg.min_spread_m)
-        med, spread = self._stats
-        return abs(dist - med) > cfg.outlier_k * spread
 
     def _estimate(self, t: float) -> CableEstimate:
         cfg = self.config
         if self._t:
             before = len(self._t)
             self._t.drop_older(None, t - cfg.window_s)
-            if len(self._t) != before:
-                self._d.drop_front(before - len(self._t))
-                self._stats = None
+            self._d.drop_front(before - len(self._t))
         if not self._d:
             est = CableEstimate(self._last.length_m, self._last.sigma_m, 0.0, False, t,
                                 self._n_inliers_total)
             self._last = est
             return est
         d = self._d.values
-        self._stats = med, spread = robust_location(d, cfg.min_spread_m)
+        med, spread = self._d.stats()
         inl = d[np.abs(d - med) <= cfg.outlier_k * spread]
         n = int(inl.size)
         length = float(inl.sum()) / n
         dev = inl - length
         std = math.sqrt(float(dev @ dev) / (n - 1)) if n > 1 else spread
         sigma = max(std, cfg.min_spread_m * 0.1) / math.sqrt(n)
-        age = t - float(self._t.last())
+        age = t - float(self._t.values[-1])
         fresh = max(0.0, 1.0 - age / cfg.max_age_s)
         count = min(1.0, n / (4.0 * cfg.min_samples))
         precision = 1.0 / (1.0 + (sigma / cfg.sigma_valid_m) ** 2)
@@ -330,7 +310,7 @@ class DynamicCableEstimator:
         self._rls: RlsState = rls_init([c0], [(cfg.prior_rel_std * c0) ** 2])
         self._frames = _FrameCounter()
         self._buf = RollingWindow(width=11)  # t, then the row of _push
-        self._dist = RollingWindow(maxlen=cfg.gate_samples)
+        self._dist = RobustWindow(cfg.gate_samples, cfg.min_spread_m)
         self._acc_given = False
         self._resid_var = 0.0
         self._t_update = -math.inf
@@ -382,8 +362,7 @@ class DynamicCableEstimator:
             attach = attachment_point_ned(p, q, cfg.attach_offset_body_m)
             r = load - attach
             dist = float(np.linalg.norm(r))
-            if dist < 1e-3 or _is_outlier(self._dist, dist, cfg.outlier_k, cfg.min_spread_m,
-                                           _GATE_MIN_SAMPLES):
+            if dist < 1e-3 or _is_outlier(self._dist, dist, cfg.outlier_k, _GATE_MIN_SAMPLES):
                 self._frames.n_rejected += 1
             else:
                 self._dist.append(dist)
@@ -412,8 +391,9 @@ class DynamicCableEstimator:
         window = self._buf.values
         ts, rows = window[:, 0], window[:, 1:]
         tc = 0.5 * (float(ts[0]) + float(ts[-1]))
-        # frames that entered before the gate had its statistics are checked again here
-        med, spread = robust_location(self._dist.values, cfg.min_spread_m)
+        # frames that entered before the gate had its statistics are checked again here (these
+        # statistics, of the window with this frame, are the next frame's gate)
+        med, spread = self._dist.stats()
         keep = np.abs(rows[:, 9] - med) <= cfg.outlier_k * spread
         if int(np.count_nonzero(keep)) < cfg.poly_order + 4:
             return

@@ -74,22 +74,6 @@ class RollingWindow:
         """The rows, oldest first (a view)."""
         return self._buf[self._lo : self._hi]
 
-    def first(self) -> Array | float:
-        """The oldest row."""
-        if self._hi == self._lo:
-            raise IndexError("first of an empty window")
-        return self._row(self._lo)
-
-    def last(self) -> Array | float:
-        """The newest row."""
-        if self._hi == self._lo:
-            raise IndexError("last of an empty window")
-        return self._row(self._hi - 1)
-
-    def _row(self, i: int) -> Array | float:
-        row = self._buf[i]
-        return float(row) if self._buf.ndim == 1 else row
-
     def append(self, row: Array | float) -> None:
         """Add a row at the back (the oldest one leaves when the window is full)."""
         if self._maxlen is not None and self._hi - self._lo >= self._maxlen:
@@ -119,3 +103,48 @@ class RollingWindow:
     def clear(self) -> None:
         """Remove every row."""
         self._lo = self._hi = 0
+
+
+class RobustWindow:
+    """A window of scalar samples with its median and robust sigma (:func:`robust_location`),
+    computed at most once per change of the window, however often they are asked for.
+
+    The cable estimators gate each new distance on the window's statistics and then use
+    the statistics of the window with it: while the window is unchanged between the two
+    (a rejected sample, or the next frame's gate), the second asks cost nothing.
+    """
+
+    __slots__ = ("_stats", "min_spread", "window")
+
+    def __init__(self, maxlen: int, min_spread: float) -> None:
+        self.window = RollingWindow(maxlen=maxlen)
+        self.min_spread = min_spread
+        self._stats: tuple[float, float] | None = None
+
+    def __len__(self) -> int:
+        return len(self.window)
+
+    def __bool__(self) -> bool:
+        return bool(self.window)
+
+    @property
+    def values(self) -> Array:
+        """The samples, oldest first (a view)."""
+        return self.window.values
+
+    def stats(self) -> tuple[float, float]:
+        """Median and robust sigma of the samples now (the window must not be empty)."""
+        if self._stats is None:
+            self._stats = robust_location(self.window.values, self.min_spread)
+        return self._stats
+
+    def append(self, x: float) -> None:
+        """Add a sample (the oldest leaves when full)."""
+        self.window.append(x)
+        self._stats = None
+
+    def drop_front(self, count: int) -> None:
+        """Remove the ``count`` oldest samples."""
+        if count > 0:
+            self.window.drop_front(count)
+            self._stats = None

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from policies.window import RollingWindow, median, robust_location
+from policies.window import RobustWindow, RollingWindow, median, robust_location
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 
@@ -53,8 +53,6 @@ def test_bounded_window_behaves_like_a_deque_with_maxlen(
             ref.clear()
         assert len(w) == len(ref) and bool(w) == bool(ref)
         assert w.values.tolist() == list(ref)
-        if ref:
-            assert w.first() == ref[0] and w.last() == ref[-1]
 
 
 @given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=600), st.floats(0.0, 1.0))
@@ -72,11 +70,18 @@ def test_unbounded_rows_grow_and_drop_older_by_time(steps: list[float], keep: fl
     assert w.values[:, 0].tolist() == [x for x in ts if x >= cutoff]
 
 
-def test_empty_window_has_no_first_or_last() -> None:
-    w = RollingWindow(maxlen=3)
-    with pytest.raises(IndexError):
-        w.first()
-    with pytest.raises(IndexError):
-        w.last()
+def test_bad_maxlen_is_an_error() -> None:
     with pytest.raises(ValueError, match="maxlen"):
         RollingWindow(maxlen=0)
+
+
+@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=200), st.integers(0, 50))
+def test_robust_window_statistics_follow_every_change(values: list[float], drop: int) -> None:
+    w = RobustWindow(maxlen=64, min_spread=1e-3)
+    for x in values:
+        w.append(x)
+        assert w.stats() == robust_location(w.values, 1e-3)
+        assert w.stats() is w.stats()  # asked twice, computed once
+    if drop < len(w):
+        w.drop_front(drop)
+        assert w.stats() == robust_location(w.values, 1e-3)
