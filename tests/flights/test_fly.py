@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from companion.cli import main
+from companion.logs.framelog import read_framelog
+from flights.spec import parse_campaign
+from flights.trial import TrialJob, fly_trial
 from tests.companion.conftest import make_artifact
 
 pytestmark = pytest.mark.timeout(240)
@@ -58,14 +63,6 @@ def test_fly_refuses_bad_input(tmp_path: Path) -> None:
 def test_a_lockstep_trial_is_repeatable_frame_for_frame(tmp_path: Path) -> None:
     """The same trial twice (mock vehicle + real daemon over loopback, lockstep, one seed):
     the companion's frame logs agree in every column but its own compute time."""
-    import asyncio
-
-    import numpy as np
-
-    from companion.logs.framelog import read_framelog
-    from flights.spec import parse_campaign
-    from flights.trial import TrialJob, fly_trial
-
     zoo = tmp_path / "zoo"
     make_artifact(zoo, name="tiny_accel")
     spec = parse_campaign({
