@@ -14,8 +14,8 @@ transition (its default, train_freq=1, gradient_steps=1), and its critic
 concatenates observation and action (SB3's architecture) instead of the
 paper's two branches. Both are checked by the same success evaluation (swing
 up and hold from hanging down at 30 and 50 N m, plus two perturbed starts)
-every 12 800 transitions (ours) / 4 000 transitions (SB3); the clock stops at
-the first success. The two run at the same time in two processes (one torch
+every 3 200 transitions (ours, half an episode of its 16 copies) / 4 000
+transitions (SB3); the clock stops at the first success. The two run at the same time in two processes (one torch
 thread each), so that they share the machine's load alike. A trainer that does not succeed within ``--max-minutes``
 is reported with ``success: false``. This can take long: it is a command, not a test.
 """

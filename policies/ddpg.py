@@ -14,7 +14,9 @@ exploration noise of variance 0.6 in the action's units.
 
 Speed: the cost is the gradient update, not the environment, so ``n_envs``
 copies are stepped as one numpy batch and only ``updates_per_env_step`` (< 1)
-updates are made per environment step; float32, fused Adam, one torch thread.
+updates are made per environment step; float32, fused Adam, one torch thread,
+and both losses of an update in one pass over a shared critic forward
+(:meth:`DDPGAgent.update`: about 10 % less arithmetic than two passes).
 The critic sees the full observation (privileged features included), the
 actor only its first ``actor_obs_dim`` columns (see :mod:`policies.envs.batch`).
 """
@@ -133,8 +135,25 @@ class Critic(torch.nn.Module):
         self.out = torch.nn.Linear(hidden[1], 1)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        h = self.o2(torch.relu(self.o1(obs))) + self.a1(act)
-        q: torch.Tensor = self.out(torch.relu(h))
+        return self.head(self.features(obs), act)
+
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        """The observation branch ``obs -> 400 -> ReLU -> 300`` (before the sum)."""
+        z: torch.Tensor = self.o2(torch.relu(self.o1(obs)))
+        return z
+
+    def head(self, z: torch.Tensor, act: torch.Tensor, frozen: bool = False) -> torch.Tensor:
+        """Q from the observation features ``z``: ``out(ReLU(z + a1(act)))``.
+
+        ``frozen`` uses detached weights: gradients reach ``act`` (the actor) but
+        never the critic's own parameters.
+        """
+        a1, out = self.a1, self.out
+        if frozen:
+            h = torch.relu(z + torch.nn.functional.linear(act, a1.weight.detach(), a1.bias.detach()))
+            q: torch.Tensor = torch.nn.functional.linear(h, out.weight.detach(), out.bias.detach())
+            return q
+        q = out(torch.relu(z + a1(act)))
         return q
 
 
@@ -199,7 +218,6 @@ class DDPGAgent:
             p.requires_grad_(False)
         self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
-        self._critic_params: list[torch.Tensor] = [*self.critic.parameters()]
         self._online: list[torch.Tensor] = [*self.actor.parameters(), *self.critic.parameters()]
         self._target: list[torch.Tensor] = [*self.actor_t.parameters(),
                                             *self.critic_t.parameters()]
@@ -212,25 +230,27 @@ class DDPGAgent:
             return a
 
     def update(self, batch: tuple[torch.Tensor, ...]) -> tuple[float, float]:
-        """One critic and one actor step, then the soft target update; returns the losses."""
+        """One critic and one actor step from the same critic, then the soft target update.
+
+        Both gradients are taken at the critic before its step (as OpenAI
+        Baselines' DDPG computes them, in one pass), so the critic's observation
+        branch, the larger part of its forward pass, is computed once for both
+        losses: the actor's loss reads it detached and the critic's weights
+        frozen, so its gradient reaches the actor alone. One backward pass over
+        the two disjoint graphs, then both Adam steps. Returns the losses.
+        """
         obs, act, rew, next_obs, not_done = batch
         with torch.no_grad():
             q_next = self.critic_t(next_obs, self.actor_t(next_obs[:, : self.k]))
             y = rew * self.cfg.reward_scale + self.cfg.gamma * not_done * q_next
-        loss_c = torch.nn.functional.mse_loss(self.critic(obs, act), y)
+        z = self.critic.features(obs)
+        loss_c = torch.nn.functional.mse_loss(self.critic.head(z, act), y)
+        loss_a = -self.critic.head(z.detach(), self.actor(obs[:, : self.k]), frozen=True).mean()
         self.opt_c.zero_grad(set_to_none=True)
-        loss_c.backward()  # type: ignore[no-untyped-call]
-        self.opt_c.step()
-        # the actor's step differentiates through the critic but never needs the critic's
-        # own weight gradients: frozen for it, the backward pass skips those products
-        for p in self._critic_params:
-            p.requires_grad_(False)
-        loss_a = -self.critic(obs, self.actor(obs[:, : self.k])).mean()
         self.opt_a.zero_grad(set_to_none=True)
-        loss_a.backward()
+        (loss_c + loss_a).backward()  # type: ignore[no-untyped-call]
+        self.opt_c.step()
         self.opt_a.step()
-        for p in self._critic_params:
-            p.requires_grad_(True)
         with torch.no_grad():
             torch._foreach_lerp_(self._target, self._online, self.cfg.tau)
         return float(loss_c.detach()), float(loss_a.detach())

@@ -83,12 +83,17 @@ class PendulumPoint:
 
 
 def pendulum_rollout(spec: PolicySpec, masses_kg: Sequence[float], length_m: float,
-                     torque_limits_nm: Sequence[float], theta0_rad: float = math.pi,
+                     torque_limits_nm: Sequence[float],
+                     theta0_rad: float | Sequence[float] = math.pi,
                      episode_tau: float = EPISODE_TAU) -> list[PendulumPoint]:
-    """Swing-ups at one length, one copy per mass (batched), from ``theta0`` at rest."""
+    """Swing-ups at one length, one copy per mass (batched), from ``theta0`` at rest.
+
+    ``theta0_rad`` is one start for all copies or one per copy.
+    """
     m = np.asarray(masses_kg, dtype=np.float64)
     lim = np.asarray(torque_limits_nm, dtype=np.float64)
     n = m.shape[0]
+    th0 = np.broadcast_to(np.asarray(theta0_rad, dtype=np.float64), (n,))
     hom = [PendulumHomogeneity(m_kg=float(mi), l_m=length_m) for mi in m]
     zeta = hom[0].zeta
     if spec.homogeneous:
@@ -102,7 +107,7 @@ def pendulum_rollout(spec: PolicySpec, masses_kg: Sequence[float], length_m: flo
         lim_nd = np.minimum(lim, spec.action_limit_nd)
     steps = round(episode_tau / (dt_s * zeta))
     x = np.zeros((n, 2))
-    x[:, 0] = theta0_rad
+    x[:, 0] = th0
     params = PendulumParams(m_kg=m, l_m=length_m)
     thetas = np.zeros((steps + 1, n))
     thetas[0] = wrap_angle(x[:, 0])
@@ -150,11 +155,19 @@ def pendulum_summary(points: Sequence[PendulumPoint]) -> dict[str, float]:
 
 def pendulum_success_eval(spec: PolicySpec, cases: Sequence[tuple[float, float, float]],
                           extra_starts: Sequence[float] = ()) -> EvalResult:
-    """Trainer evaluation: every (m, l, limit N m) case swings up from hanging (and ``extra_starts``)."""
-    pts: list[PendulumPoint] = []
+    """Trainer evaluation: every (m, l, limit N m) case swings up from hanging (and ``extra_starts``).
+
+    The trials at one length are one batch (one policy call per step for all of
+    them): the trainer calls this often, and a batch costs little more than one trial.
+    """
+    runs: dict[float, list[tuple[float, float, float]]] = {}
     for m, length, lim in cases:
         for th0 in (math.pi, *extra_starts):
-            pts.extend(pendulum_rollout(spec, [m], length, [lim], theta0_rad=th0))
+            runs.setdefault(float(length), []).append((m, lim, th0))
+    pts: list[PendulumPoint] = []
+    for length, trials in runs.items():
+        ms, lims, th0s = zip(*trials, strict=True)
+        pts.extend(pendulum_rollout(spec, ms, length, lims, theta0_rad=th0s))
     ok = all(p.success for p in pts)
     score = -float(np.mean([p.ts_itae for p in pts]))
     return EvalResult(ok, score, {"swingups": float(sum(p.success for p in pts)),

@@ -73,12 +73,14 @@ def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
 def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # Updates are the cost and copies started alike stay alike: 16 copies at 0.125 updates per
     # transition (800 updates per episode), started within 0.2 rad / 0.2 rad/s of hanging
-    # (the evaluation starts exactly hanging) and exploring with 1x..4x the paper's noise
+    # (the evaluation starts exactly hanging) and exploring with 1x..4x the paper's noise;
+    # evaluated every half episode (200 batch steps: the batched evaluation costs about 1 %
+    # of the updates in between), so a policy that works is found soon after it does
     n_envs = args.n_envs or 16
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
                                              trig_observation=not args.angle_obs,
                                              init_angle_noise_rad=0.2, init_rate_noise=0.2))
-    cfg = replace(_cfg(args, 400_000, 800 * n_envs), actor_out_init=None, noise_spread=4.0)
+    cfg = replace(_cfg(args, 400_000, 200 * n_envs), actor_out_init=None, noise_spread=4.0)
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
         return PolicySpec(act=act, homogeneous=not dr, action_limit_nd=env.action_limit,

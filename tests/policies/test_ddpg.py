@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import torch
 
-from policies.ddpg import Actor, Critic, DDPGConfig, ReplayBuffer, train
+from policies.ddpg import Actor, Critic, DDPGAgent, DDPGConfig, ReplayBuffer, train
 from policies.envs import PendulumBatchEnv, PendulumEnvConfig
 from policies.evaluation import EvalResult
 
@@ -59,3 +61,31 @@ def test_replay_buffer_wraps() -> None:
     assert sorted(buf.rew[:, 0].tolist()) == [0.0, 1.0, 1.0, 2.0, 2.0]
     batch = buf.sample(np.random.default_rng(0), 4)
     assert tuple(batch[0].shape) == (4, 2) and batch[0].dtype == torch.float32
+
+
+def test_update_takes_both_gradients_at_the_critic_before_its_step() -> None:
+    """The joint pass gives the critic its TD gradient alone and the actor dQ/da through the
+    critic as it was before the step (learning rates 0: the weights stay, the grads remain)."""
+    torch.manual_seed(1)
+    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=4, domain_randomization=True))
+    cfg = DDPGConfig(seed=1, actor_lr=0.0, critic_lr=0.0, progress=False)
+    agent = DDPGAgent(env, cfg)
+    k = env.actor_obs_dim
+    gen = torch.Generator().manual_seed(2)
+    obs, next_obs = torch.randn(32, env.obs_dim, generator=gen), torch.randn(32, env.obs_dim, generator=gen)
+    act, rew = torch.randn(32, 1, generator=gen), torch.randn(32, 1, generator=gen)
+    not_done = torch.ones(32, 1)
+    ref_c, ref_a = copy.deepcopy(agent.critic), copy.deepcopy(agent.actor)
+    with torch.no_grad():
+        y = rew + cfg.gamma * agent.critic_t(next_obs, agent.actor_t(next_obs[:, :k]))
+    torch.nn.functional.mse_loss(ref_c(obs, act), y).backward()
+    (-ref_c(obs, ref_a(obs[:, :k])).mean()).backward()  # also reaches ref_c: only ref_a is read
+    agent.update((obs, act, rew, next_obs, not_done))
+    for p, q in zip(agent.actor.parameters(), ref_a.parameters(), strict=True):
+        assert p.grad is not None and q.grad is not None
+        torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
+    ref_c.zero_grad()
+    torch.nn.functional.mse_loss(ref_c(obs, act), y).backward()
+    for p, q in zip(agent.critic.parameters(), ref_c.parameters(), strict=True):
+        assert p.grad is not None and q.grad is not None
+        torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
