@@ -8,7 +8,7 @@
 load time: the observation is copied into a preallocated input vector and
 every hidden layer writes into its own preallocated output (``np.dot(...,
 out=)``, in-place bias and ReLU); the output layer of a one-action policy is
-a dot product and a float64 tanh. A call allocates nothing but the small
+a dot product and a float64 tanh. A call allocates no array but the small
 float64 result it returns (a fresh array of shape (n_act,), safe to keep).
 It equals the torch actor to 1e-6 in units of the action limit. The observation
 must be finite and of the manifest's length, else ``ValueError``. The action
@@ -50,6 +50,9 @@ class Policy:
         self._h0 = np.zeros(self._w0.shape[1], dtype=np.float32)
         self._h1 = np.zeros(self._w1.shape[1], dtype=np.float32)
         self._y = np.zeros(self.n_act, dtype=np.float32)
+        # ReLU against preallocated zeros: a Python 0.0 would be converted on every call
+        self._z0 = np.zeros_like(self._h0)
+        self._z1 = np.zeros_like(self._h1)
         self._w2_col = np.ascontiguousarray(self._w2[:, 0]) if self.n_act == 1 else None
         self._b2_scalar = float(self._b2[0])
 
@@ -61,16 +64,16 @@ class Policy:
         except (ValueError, TypeError) as exc:
             raise ValueError(f"observation must have {self.n_obs} numbers "
                              f"{self.manifest.observation}: {exc}") from exc
-        total = float(x.sum())
+        total = sum(x.tolist())  # Python floats: cheaper than a numpy reduction, cannot overflow
         if total - total != 0.0:  # inf or nan somewhere
             raise ValueError(f"observation holds a non-finite value: {obs!r}")
         h0, h1 = self._h0, self._h1
         np.dot(x, self._w0, out=h0)
         np.add(h0, self._b0, out=h0)
-        np.maximum(h0, 0.0, out=h0)
+        np.maximum(h0, self._z0, out=h0)
         np.dot(h0, self._w1, out=h1)
         np.add(h1, self._b1, out=h1)
-        np.maximum(h1, 0.0, out=h1)
+        np.maximum(h1, self._z1, out=h1)
         if self._w2_col is not None:  # one action: a dot product and a scalar tanh
             pre = float(h1.dot(self._w2_col)) + self._b2_scalar
             out: NDArray[np.float64] = np.array([math.tanh(pre) * self._limit_f])
