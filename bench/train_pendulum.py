@@ -9,7 +9,7 @@ hyperparameters: the paper's 400-300 networks, Adam 1e-4 (actor) / 1e-3
 tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. They differ where
 the trainers differ: ours is exactly ``policies train pendulum`` (16 copies
 as one numpy batch from perturbed hanging starts, 1x-4x the paper's noise,
-0.125 updates per transition); SB3 steps one environment and makes one update per
+0.125 updates per transition, rewards scaled by 0.1 inside the critic); SB3 steps one environment and makes one update per
 transition (its default, train_freq=1, gradient_steps=1), and its critic
 concatenates observation and action (SB3's architecture) instead of the
 paper's two branches. Both are checked by the same success evaluation (swing

@@ -75,12 +75,16 @@ def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # transition (800 updates per episode), started within 0.2 rad / 0.2 rad/s of hanging
     # (the evaluation starts exactly hanging) and exploring with 1x..4x the paper's noise;
     # evaluated every half episode (200 batch steps: the batched evaluation costs about 1 %
-    # of the updates in between), so a policy that works is found soon after it does
+    # of the updates in between), so a policy that works is found soon after it does; rewards
+    # scaled by 0.1 inside the critic (Q of order -100 instead of -1000 hanging down, for the
+    # critic to fit at Adam's step size: the first swing-up came 8 % and 20 % sooner in
+    # transitions at seeds 0 and 1)
     n_envs = args.n_envs or 16
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
                                              trig_observation=not args.angle_obs,
                                              init_angle_noise_rad=0.2, init_rate_noise=0.2))
-    cfg = replace(_cfg(args, 400_000, 200 * n_envs), actor_out_init=None, noise_spread=4.0)
+    cfg = replace(_cfg(args, 400_000, 200 * n_envs, reward_scale=0.1), actor_out_init=None,
+                  noise_spread=4.0)
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
         return PolicySpec(act=act, homogeneous=not dr, action_limit_nd=env.action_limit,
