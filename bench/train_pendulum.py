@@ -6,18 +6,19 @@ Both train the nominal normalized pendulum (:class:`policies.envs.PendulumSwingU
 the same dynamics, observation ``[cos, sin, rate]`` and reward) with the same
 hyperparameters: the paper's 400-300 networks, Adam 1e-4 (actor) / 1e-3
 (critic), gamma 0.99, Gaussian exploration noise of variance 0.6, batch 256,
-tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. They differ where
-the trainers differ: ours is exactly ``policies train pendulum`` (16 copies
-as one numpy batch from perturbed hanging starts, 1x-4x the paper's noise,
-0.125 updates per transition, rewards scaled by 0.1 inside the critic); SB3 steps one environment and makes one update per
-transition (its default, train_freq=1, gradient_steps=1), and its critic
-concatenates observation and action (SB3's architecture) instead of the
-paper's two branches. Both are checked by the same success evaluation (swing
-up and hold from hanging down at 30 and 50 N m, plus two perturbed starts)
-every 3 200 transitions (ours, half an episode of its 16 copies) / 4 000
-transitions (SB3); the clock stops at the first success. The two run at the same time in two processes (one torch
-thread each), so that they share the machine's load alike. A trainer that does not succeed within ``--max-minutes``
-is reported with ``success: false``. This can take long: it is a command, not a test.
+tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. They
+differ where the trainers differ: ours is exactly ``policies train pendulum`` (16 copies
+as one numpy batch from perturbed hanging starts, 1x-4x the paper's noise, 0.125 updates
+per transition, rewards scaled by 0.1 inside the critic); SB3 steps one environment and
+makes one update per transition (its default, train_freq=1, gradient_steps=1), and its
+critic concatenates observation and action (SB3's architecture) instead of the paper's
+two branches. Both are checked by the same success evaluation (swing up and hold from
+hanging down at 30 and 50 N m, plus two perturbed starts) every 3 200 transitions (ours,
+half an episode of its 16 copies) / 4 000 transitions (SB3); the clock stops at the
+first success. The two run at the same time in two processes (one torch thread each), so
+that they share the machine's load alike. A trainer that does not succeed within
+``--max-minutes`` is reported with ``success: false``. This can take long: it is a
+command, not a test.
 """
 
 from __future__ import annotations

@@ -72,7 +72,8 @@ def test_update_takes_both_gradients_at_the_critic_before_its_step() -> None:
     agent = DDPGAgent(env, cfg)
     k = env.actor_obs_dim
     gen = torch.Generator().manual_seed(2)
-    obs, next_obs = torch.randn(32, env.obs_dim, generator=gen), torch.randn(32, env.obs_dim, generator=gen)
+    obs = torch.randn(32, env.obs_dim, generator=gen)
+    next_obs = torch.randn(32, env.obs_dim, generator=gen)
     act, rew = torch.randn(32, 1, generator=gen), torch.randn(32, 1, generator=gen)
     not_done = torch.ones(32, 1)
     ref_c, ref_a = copy.deepcopy(agent.critic), copy.deepcopy(agent.actor)

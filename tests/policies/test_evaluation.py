@@ -17,8 +17,9 @@ def test_batched_success_eval_equals_one_trial_at_a_time() -> None:
     actor = Actor(3, 1, 30.0, out_init=None)
 
     def act(obs: np.ndarray) -> np.ndarray:
+        x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
         with torch.no_grad():
-            return actor(torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))).numpy().astype(np.float64)
+            return actor(x).numpy().astype(np.float64)
 
     spec = PolicySpec(act=act, homogeneous=True, action_limit_nd=30.0, dt_tau=0.05,
                       observation=("cos_theta", "sin_theta", "theta_rate_nd"))
