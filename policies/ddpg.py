@@ -148,12 +148,10 @@ class Critic(torch.nn.Module):
         ``frozen`` uses detached weights: gradients reach ``act`` (the actor) but
         never the critic's own parameters.
         """
-        a1, out = self.a1, self.out
-        if frozen:
-            h = torch.relu(z + torch.nn.functional.linear(act, a1.weight.detach(), a1.bias.detach()))
-            q: torch.Tensor = torch.nn.functional.linear(h, out.weight.detach(), out.bias.detach())
-            return q
-        q = out(torch.relu(z + a1(act)))
+        params = (self.a1.weight, self.a1.bias, self.out.weight, self.out.bias)
+        w_a, b_a, w_o, b_o = (t.detach() for t in params) if frozen else params
+        linear = torch.nn.functional.linear
+        q: torch.Tensor = linear(torch.relu(z + linear(act, w_a, b_a)), w_o, b_o)
         return q
 
 

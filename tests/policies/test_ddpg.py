@@ -65,10 +65,12 @@ def test_replay_buffer_wraps() -> None:
 
 def test_update_takes_both_gradients_at_the_critic_before_its_step() -> None:
     """The joint pass gives the critic its TD gradient alone and the actor dQ/da through the
-    critic as it was before the step (learning rates 0: the weights stay, the grads remain)."""
+    critic as it was before the critic's step (a large critic step that moves the critic; the
+    actor's rate 0 keeps the actor where its reference was taken; the grads remain after the
+    step). Taken after the critic's step, the actor's gradient would differ."""
     torch.manual_seed(1)
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=4, domain_randomization=True))
-    cfg = DDPGConfig(seed=1, actor_lr=0.0, critic_lr=0.0, progress=False)
+    cfg = DDPGConfig(seed=1, actor_lr=0.0, critic_lr=0.05, progress=False)
     agent = DDPGAgent(env, cfg)
     k = env.actor_obs_dim
     gen = torch.Generator().manual_seed(2)
