@@ -52,7 +52,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,46 +82,62 @@ _TENSION_TOL = 1e-9
 """Tension below this fraction of the load's weight counts as none (round-off in free fall)."""
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeCommand:
-    """Attitude setpoint: ``q_wxyz`` (4,) body FRD -> NED (normalized on creation), thrust 0..1.
-
-    ``thrust_nd`` is the collective thrust as a fraction of the maximum thrust
-    (SET_ATTITUDE_TARGET's thrust field); the physics clips it to [0, 1].
-    Raises ValueError on a non-finite or zero quaternion or a non-finite thrust.
-    """
-
-    q_wxyz: Array
+class _AttitudeCommandFields(NamedTuple):
+    q_wxyz: Quat
     thrust_nd: float
 
-    def __post_init__(self) -> None:
-        q_in = self.q_wxyz
+
+class AttitudeCommand(_AttitudeCommandFields):
+    """Attitude setpoint: ``q_wxyz`` body FRD -> NED (normalized on creation), thrust 0..1.
+
+    ``q_wxyz`` may be given as any 4-sequence or (4,) array; it is kept as a
+    ``(w, x, y, z)`` float tuple (what the physics reads). ``thrust_nd`` is the
+    collective thrust as a fraction of the maximum thrust (SET_ATTITUDE_TARGET's
+    thrust field); the physics clips it to [0, 1]. Raises ValueError on a
+    non-finite or zero quaternion or a non-finite thrust. Immutable (a named
+    tuple: the controller builds one per frame, and a frozen dataclass costs
+    four times as much to build).
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, q_wxyz: Quat | Array | Sequence[float], thrust_nd: float) -> AttitudeCommand:
         # a 4-tuple of floats (the controller's output) skips numpy's conversion
-        q = q_normalize(q_in) if isinstance(q_in, tuple) and len(q_in) == 4 else as_quat(q_in)
-        thrust = float(self.thrust_nd)
+        q = q_normalize(q_wxyz) if type(q_wxyz) is tuple and len(q_wxyz) == 4 else as_quat(q_wxyz)  # type: ignore[arg-type]
+        thrust = float(thrust_nd)
         if not math.isfinite(thrust):
-            raise ValueError(f"thrust_nd must be finite, got {self.thrust_nd!r}")
-        object.__setattr__(self, "q_wxyz", np.array(q))
-        object.__setattr__(self, "thrust_nd", thrust)
+            raise ValueError(f"thrust_nd must be finite, got {thrust_nd!r}")
+        return super().__new__(cls, q, thrust)
 
     @staticmethod
     def from_tuple(q_wxyz: Quat, thrust_nd: float) -> AttitudeCommand:
         """From a ``(w, x, y, z)`` float tuple (the fast path the controller takes)."""
-        return AttitudeCommand(q_wxyz, thrust_nd)  # type: ignore[arg-type]
+        return AttitudeCommand(q_wxyz, thrust_nd)
 
     @staticmethod
     def level(thrust_nd: float = 0.0, yaw_rad: float = 0.0) -> AttitudeCommand:
         """Level attitude at heading ``yaw_rad`` with the given thrust."""
-        return AttitudeCommand(np.array(q_from_euler(0.0, 0.0, yaw_rad)), thrust_nd)
+        return AttitudeCommand(q_from_euler(0.0, 0.0, yaw_rad), thrust_nd)
 
 
-@dataclass(frozen=True, slots=True)
-class PhysicsState:
+def _read_only_zeros3() -> Array:
+    z = np.zeros(3)
+    z.flags.writeable = False
+    return z
+
+
+_ZEROS3 = _read_only_zeros3()
+
+
+class PhysicsState(NamedTuple):
     """Snapshot of the simulated vehicle at ``t_s``; arrays are (3,) NED or (4,) wxyz.
 
     ``drone_rates_rad_s`` are body FRD rates (mean over the last step),
     ``thrust_n`` the collective thrust produced, ``landed`` True when the drone
     rests on the ground, ``cable_taut`` True when the cable carries tension.
+    Immutable: a named tuple (built once per frame: a tenth of a frozen
+    dataclass's construction cost); the arrays :meth:`SlungLoadPhysics.step`
+    returns are read-only views. ``state._replace(...)`` gives a modified copy.
     """
 
     t_s: float
@@ -136,8 +152,8 @@ class PhysicsState:
     landed: bool
     cable_length_m: float = 0.0
     cable_tension_n: float = 0.0
-    drone_acc_ned_m_s2: Array = field(default_factory=lambda: np.zeros(3))
-    wind_ned_m_s: Array = field(default_factory=lambda: np.zeros(3))
+    drone_acc_ned_m_s2: Array = _ZEROS3
+    wind_ned_m_s: Array = _ZEROS3
 
     @property
     def cable_vector_ned_m(self) -> Array:
@@ -293,8 +309,7 @@ class SlungLoadPhysics:
         """Advance by ``dt_s`` seconds under ``cmd`` (applied after the transport delay)."""
         if not (math.isfinite(dt_s) and 0.0 < dt_s <= 1.0):
             raise ValueError(f"dt_s must be finite and in (0, 1] s, got {dt_s!r}")
-        qw, qx, qy, qz = cmd.q_wxyz.tolist()
-        q_cmd = q_limit_tilt((qw, qx, qy, qz), self._max_tilt_rad)
+        q_cmd = q_limit_tilt(cmd.q_wxyz, self._max_tilt_rad)
         t_nd = cmd.thrust_nd
         thrust_cmd = (0.0 if t_nd < 0.0 else (1.0 if t_nd > 1.0 else t_nd)) * self._max_thrust_n
         self._queue.append((self._t + self._delay_s, q_cmd, thrust_cmd))

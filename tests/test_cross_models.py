@@ -178,7 +178,7 @@ def test_hover_swing_period_matches_the_linearized_driver_load(l_m: float) -> No
     M, m, g = cfg.drone.mass_kg, cfg.load.mass_kg, cfg.physics.gravity_m_s2
     th0 = math.radians(3.0)
     st = hover_state(cfg, (0.0, 0.0, -3.0))
-    st = replace(st, load_pos_ned_m=np.array([-l_m * math.sin(th0), 0.0, -3.0 + l_m * math.cos(th0)]))
+    st = st._replace(load_pos_ned_m=np.array([-l_m * math.sin(th0), 0.0, -3.0 + l_m * math.cos(th0)]))
     ph = SlungLoadPhysics(cfg, np.random.default_rng(0), st)
     dp = pm.DriverLoadParams(M_kg=M, m_kg=m, l_m=l_m, g_m_s2=g)
     x = np.array([[th0, 0.0, 0.0, 0.0]])

@@ -35,7 +35,7 @@ def _swing_start(cfg: VehicleConfig, theta0_rad: float, alt_m: float = -3.0) -> 
     """Hovering drone, load displaced north by theta0 on a taut cable, at rest."""
     l = cfg.load.cable_length_m
     st = hover_state(cfg, (0.0, 0.0, alt_m))
-    return replace(st, load_pos_ned_m=np.array([l * math.sin(theta0_rad), 0.0, alt_m + l * math.cos(theta0_rad)]))
+    return st._replace(load_pos_ned_m=np.array([l * math.sin(theta0_rad), 0.0, alt_m + l * math.cos(theta0_rad)]))
 
 
 def _period_s(t_s: np.ndarray, x: np.ndarray) -> float:
@@ -131,7 +131,7 @@ def test_a_swing_over_the_top_goes_slack_where_the_tension_vanishes() -> None:
     """
     cfg = _no_drag(VehicleConfig.default())
     l, g = cfg.load.cable_length_m, cfg.physics.gravity_m_s2
-    st = replace(hover_state(cfg, (0.0, 0.0, -10.0)), load_vel_ned_m_s=np.array([math.sqrt(3.5 * g * l), 0.0, 0.0]))
+    st = hover_state(cfg, (0.0, 0.0, -10.0))._replace(load_vel_ned_m_s=np.array([math.sqrt(3.5 * g * l), 0.0, 0.0]))
     ph = SlungLoadPhysics(cfg, np.random.default_rng(0), st)
     ph.set_drone_held(True)
     hover = AttitudeCommand.level(cfg.hover_thrust_nd)
@@ -151,8 +151,7 @@ def test_snap_conserves_momentum(restitution: float) -> None:
     """A load flung outward on a slack cable: the snap keeps the total momentum."""
     cfg = _no_drag(VehicleConfig.default(), cable_restitution=restitution)
     st = hover_state(cfg, (0.0, 0.0, -50.0))
-    st = replace(
-        st,
+    st = st._replace(
         load_pos_ned_m=np.array([0.3, 0.0, -50.0]),
         load_vel_ned_m_s=np.array([2.0, 0.0, 0.0]),
         thrust_n=0.0,
