@@ -29,6 +29,7 @@ import json
 import math
 import multiprocessing as mp
 import platform
+import shlex
 import time
 from typing import Any
 
@@ -51,14 +52,14 @@ def _evaluate(act: ddpg.ActorFn) -> ddpg.EvalResult:
     return pendulum_success_eval(spec, CASES, STARTS)
 
 
-def run_ours(seed: int, max_s: float) -> dict[str, Any]:
-    """This trainer, set up exactly as ``policies train pendulum``, until its first success."""
+def run_ours(seed: int, max_s: float, extra: tuple[str, ...] = ()) -> dict[str, Any]:
+    """This trainer, set up exactly as ``policies train pendulum [extra]``, until its first success."""
     from policies.commands import _train_setups, train
 
     parser = argparse.ArgumentParser()
     train.add_arguments(parser)
     args = parser.parse_args(["pendulum", "--seed", str(seed), "--out", "unused",
-                              "--no-progress", "--steps", "2000000"])
+                              "--no-progress", "--steps", "2000000", *extra])
     setup = _train_setups.make_setup("pendulum", args)
     t0 = time.perf_counter()
     best: dict[str, float] = {"swingups": 0.0, "score": -math.inf}
@@ -138,17 +139,21 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-minutes", type=float, default=60.0)
     ap.add_argument("--only", choices=("ours", "sb3"), default=None)
+    ap.add_argument("--ours-args", default="", help="extra `policies train pendulum` arguments "
+                    "for this trainer, e.g. '--n-step 1' (experiments; recorded in the output)")
     args = ap.parse_args()
+    extra = tuple(shlex.split(args.ours_args))
     max_s = args.max_minutes * 60.0
     out: dict[str, Any] = {"bench": "train_pendulum", "seed": args.seed,
                            "max_minutes": args.max_minutes, "torch": torch.__version__,
-                           "python": platform.python_version()}
+                           "python": platform.python_version(), "ours_args": list(extra)}
     jobs = {"ours": run_ours, "sb3_ddpg": run_sb3}
     if args.only is not None:
         jobs = {k: v for k, v in jobs.items() if k.startswith(args.only)}
     # the two trainers run at the same time, one process (one torch thread) each
     with mp.get_context("spawn").Pool(len(jobs)) as pool:
-        pending = {k: pool.apply_async(fn, (args.seed, max_s)) for k, fn in jobs.items()}
+        pending = {k: pool.apply_async(fn, (args.seed, max_s, extra) if k == "ours" else
+                                       (args.seed, max_s)) for k, fn in jobs.items()}
         for k, res in pending.items():
             out[k] = res.get()
     o, s = out.get("ours", {}), out.get("sb3_ddpg", {})

@@ -27,6 +27,7 @@ import copy
 import csv
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +78,9 @@ class DDPGConfig:
     """Gradient updates per environment transition (0.125 = 4 per batch step of 32 copies)."""
     reward_scale: float = 1.0
     """Multiplies rewards before they enter the critic (returns are logged unscaled)."""
+    n_step: int = 1
+    """TD targets over this many transitions: ``y = sum_i gamma^i r_{t+i} + gamma^n Q'(s_{t+n})``
+    (1: DDPG's one-step target; an episode's last transitions bootstrap over fewer)."""
     eval_every_env_steps: int = 25_600
     """Run the success evaluation (and checkpoint) every this many transitions."""
     stop_after_successes: int = 0
@@ -156,7 +160,11 @@ class Critic(torch.nn.Module):
 
 
 class ReplayBuffer:
-    """Preallocated float32 ring buffer of ``(obs, act, reward, next_obs, not_done)``."""
+    """Preallocated float32 ring buffer of ``(obs, act, reward, next_obs, discount)``.
+
+    ``discount`` multiplies the target critic's value of ``next_obs`` in the TD
+    target: ``gamma ** k`` for a ``k``-step transition, 0 for a terminal one.
+    """
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int) -> None:
         self.capacity = int(capacity)
@@ -164,17 +172,17 @@ class ReplayBuffer:
         self.act = np.zeros((self.capacity, act_dim), dtype=np.float32)
         self.rew = np.zeros((self.capacity, 1), dtype=np.float32)
         self.next_obs = np.zeros((self.capacity, obs_dim), dtype=np.float32)
-        self.not_done = np.zeros((self.capacity, 1), dtype=np.float32)
+        self.discount = np.zeros((self.capacity, 1), dtype=np.float32)
         self.size = 0
         self._pos = 0
 
     def add_batch(self, obs: NDArray[Any], act: NDArray[Any], rew: NDArray[Any],
-                  next_obs: NDArray[Any], not_done: NDArray[Any]) -> None:
+                  next_obs: NDArray[Any], discount: NDArray[Any] | float) -> None:
         """Store a batch of transitions (wrapping around when full)."""
         n = obs.shape[0]
         idx = (self._pos + np.arange(n)) % self.capacity
         self.obs[idx], self.act[idx], self.next_obs[idx] = obs, act, next_obs
-        self.rew[idx, 0], self.not_done[idx, 0] = rew, not_done
+        self.rew[idx, 0], self.discount[idx, 0] = rew, discount
         self._pos = int((self._pos + n) % self.capacity)
         self.size = min(self.size + n, self.capacity)
 
@@ -182,7 +190,47 @@ class ReplayBuffer:
         """A uniform minibatch as torch tensors."""
         i = rng.integers(0, self.size, batch)
         return tuple(torch.from_numpy(a[i]) for a in
-                     (self.obs, self.act, self.rew, self.next_obs, self.not_done))
+                     (self.obs, self.act, self.rew, self.next_obs, self.discount))
+
+
+Transition = tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[Any], float]
+
+
+class NStepReturns:
+    """Turns the batch environment's synchronous steps into ``n``-step transitions.
+
+    Every copy of a :class:`BatchEnv` steps and resets together, so one queue of
+    the last ``n`` batch steps serves all of them. A step pushed after ``n - 1``
+    others yields the transition from the oldest: its observation and action,
+    ``R = sum_{i<n} gamma^i r_i``, the newest next observation, discount
+    ``gamma^n``; at an episode's end the ones still queued are flushed with
+    ``k < n`` steps (discount ``gamma^k``: a time limit, still bootstrapped). With
+    ``n = 1`` every step is its own transition, discount ``gamma`` (DDPG's target).
+    """
+
+    def __init__(self, n_step: int, gamma: float) -> None:
+        if n_step < 1:
+            raise ValueError(f"n_step must be >= 1, got {n_step}")
+        self.n_step, self.gamma = int(n_step), float(gamma)
+        self._queue: deque[tuple[NDArray[Any], NDArray[Any], NDArray[Any]]] = deque()
+
+    def push(self, obs: NDArray[Any], act: NDArray[Any], rew: NDArray[Any],
+             next_obs: NDArray[Any], episode_end: bool) -> list[Transition]:
+        """Add one batch step; returns the transitions it completes (oldest first)."""
+        self._queue.append((np.array(obs), np.array(act), np.array(rew, dtype=np.float64)))
+        out: list[Transition] = []
+        if len(self._queue) == self.n_step:
+            out.append(self._pop(next_obs))
+        while episode_end and self._queue:
+            out.append(self._pop(next_obs))
+        return out
+
+    def _pop(self, next_obs: NDArray[Any]) -> Transition:
+        ret = np.zeros_like(self._queue[0][2])
+        for i, (_, _, r) in enumerate(self._queue):
+            ret += self.gamma**i * r
+        obs, act, _ = self._queue.popleft()
+        return obs, act, ret, next_obs, self.gamma ** (len(self._queue) + 1)
 
 
 @dataclass
@@ -237,10 +285,10 @@ class DDPGAgent:
         frozen, so its gradient reaches the actor alone. One backward pass over
         the two disjoint graphs, then both Adam steps. Returns the losses.
         """
-        obs, act, rew, next_obs, not_done = batch
+        obs, act, rew, next_obs, discount = batch
         with torch.no_grad():
             q_next = self.critic_t(next_obs, self.actor_t(next_obs[:, : self.k]))
-            y = rew * self.cfg.reward_scale + self.cfg.gamma * not_done * q_next
+            y = rew * self.cfg.reward_scale + discount * q_next
         z = self.critic.features(obs)
         loss_c = torch.nn.functional.mse_loss(self.critic.head(z, act), y)
         loss_a = -self.critic.head(z.detach(), self.actor(obs[:, : self.k]), frozen=True).mean()
@@ -269,6 +317,7 @@ def train(env: BatchEnv, cfg: DDPGConfig, evaluate: EvalFn | None = None,
     env_rng = np.random.default_rng([cfg.seed, 1])
     agent = DDPGAgent(env, cfg)
     buf = ReplayBuffer(min(cfg.buffer_size, cfg.total_env_steps), env.obs_dim, env.act_dim)
+    returns = NStepReturns(cfg.n_step, cfg.gamma)
     con = console or Console(stderr=True)
     n, lim = env.n_envs, env.action_limit
     spread = cfg.noise_spread ** (np.arange(n) / max(n - 1, 1))[:, None]
@@ -320,7 +369,8 @@ def train(env: BatchEnv, cfg: DDPGConfig, evaluate: EvalFn | None = None,
                 ep_return += reward
                 env_steps += n
                 truncated = env.t >= env.horizon
-                buf.add_batch(obs, action, reward, next_obs, np.ones(n))
+                for transition in returns.push(obs, action, reward, next_obs, truncated):
+                    buf.add_batch(*transition)
                 obs = next_obs
                 if env_steps >= cfg.learning_starts and buf.size >= cfg.batch_size:
                     update_credit += n * cfg.updates_per_env_step

@@ -31,3 +31,16 @@ def test_demo_writes_residuals_and_figure(tmp_path):
     broken = [r["residual"] for r in data["rows"] if r["expected"] == "breaks"]
     assert max(exact) < 1e-9 and min(broken) > 1e-3
     assert out_png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("bad", [["--n-step", "0"], ["--n-envs", "-2"], ["--batch-size", "x"],
+                                 ["--steps", "0"]])
+def test_policies_train_rejects_bad_counts_before_training(bad, tmp_path, capsys):
+    """A count that is not a positive integer is a usage error (exit 2), before any training."""
+    from policies.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "pendulum", "--out", str(tmp_path / "p"), *bad])
+    assert exc.value.code == 2
+    assert bad[0] in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()

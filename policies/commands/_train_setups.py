@@ -60,9 +60,10 @@ class TrainSetup:
 
 
 def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
-         reward_scale: float = 1.0) -> ddpg.DDPGConfig:
+         reward_scale: float = 1.0, n_step: int = 1) -> ddpg.DDPGConfig:
     return ddpg.DDPGConfig(
         reward_scale=reward_scale if args.reward_scale is None else args.reward_scale,
+        n_step=n_step if args.n_step is None else args.n_step,
         seed=args.seed, total_env_steps=args.steps or steps,
         updates_per_env_step=args.updates_per_step or 0.125, batch_size=args.batch_size,
         eval_every_env_steps=args.eval_every or eval_every,

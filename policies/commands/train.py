@@ -26,6 +26,17 @@ NAME = "train"
 HELP = "train a nominal DDPG policy (pendulum swing-up or slung-load first swing) or a baseline"
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (a clear usage error otherwise)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``policies train``."""
     p.add_argument("system", choices=("pendulum", "slung-load"))
@@ -34,15 +45,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--action", choices=("force", "acceleration"), default="acceleration",
                    help="slung load, homogeneous: normalized force F/(m g) or acceleration x''/g")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None, help="environment transitions")
-    p.add_argument("--n-envs", type=int, default=None,
+    p.add_argument("--steps", type=_positive_int, default=None, help="environment transitions")
+    p.add_argument("--n-envs", type=_positive_int, default=None,
                    help="copies stepped together (default 16 pendulum, 32 slung load)")
     p.add_argument("--updates-per-step", type=float, default=None,
                    help="gradient updates per environment transition")
-    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--batch-size", type=_positive_int, default=256)
     p.add_argument("--reward-scale", type=float, default=None,
                    help="multiplies rewards inside the critic (default 1)")
-    p.add_argument("--eval-every", type=int, default=None, help="transitions between evaluations")
+    p.add_argument("--eval-every", type=_positive_int, default=None,
+                   help="transitions between evaluations")
+    p.add_argument("--n-step", type=_positive_int, default=None,
+                   help="transitions per TD target (default: the system's, see README)")
     p.add_argument("--stop-after-successes", type=int, default=0)
     p.add_argument("--lag-tau-max", type=float, default=None,
                    help="accel form: max normalized action-lag time constant (default 0.3)")

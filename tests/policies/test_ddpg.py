@@ -5,9 +5,10 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pytest
 import torch
 
-from policies.ddpg import Actor, Critic, DDPGAgent, DDPGConfig, ReplayBuffer, train
+from policies.ddpg import Actor, Critic, DDPGAgent, DDPGConfig, NStepReturns, ReplayBuffer, train
 from policies.envs import PendulumBatchEnv, PendulumEnvConfig
 from policies.evaluation import EvalResult
 
@@ -77,13 +78,13 @@ def test_update_takes_both_gradients_at_the_critic_before_its_step() -> None:
     obs = torch.randn(32, env.obs_dim, generator=gen)
     next_obs = torch.randn(32, env.obs_dim, generator=gen)
     act, rew = torch.randn(32, 1, generator=gen), torch.randn(32, 1, generator=gen)
-    not_done = torch.ones(32, 1)
+    discount = torch.full((32, 1), cfg.gamma)  # the buffer's gamma^k of a one-step transition
     ref_c, ref_a = copy.deepcopy(agent.critic), copy.deepcopy(agent.actor)
     with torch.no_grad():
         y = rew + cfg.gamma * agent.critic_t(next_obs, agent.actor_t(next_obs[:, :k]))
     torch.nn.functional.mse_loss(ref_c(obs, act), y).backward()
     (-ref_c(obs, ref_a(obs[:, :k])).mean()).backward()  # also reaches ref_c: only ref_a is read
-    agent.update((obs, act, rew, next_obs, not_done))
+    agent.update((obs, act, rew, next_obs, discount))
     for p, q in zip(agent.actor.parameters(), ref_a.parameters(), strict=True):
         assert p.grad is not None and q.grad is not None
         torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
@@ -92,3 +93,36 @@ def test_update_takes_both_gradients_at_the_critic_before_its_step() -> None:
     for p, q in zip(agent.critic.parameters(), ref_c.parameters(), strict=True):
         assert p.grad is not None and q.grad is not None
         torch.testing.assert_close(p.grad, q.grad, rtol=1e-5, atol=1e-7)
+
+
+def test_n_step_returns_sum_discounted_rewards_and_flush_at_the_episode_end() -> None:
+    """n = 3 over a 5-step episode of 2 copies: three full transitions, then two shorter ones."""
+    gamma = 0.9
+    acc = NStepReturns(3, gamma)
+    obs = [np.full((2, 1), float(t)) for t in range(6)]  # obs[t]: the state before step t
+    rew = [np.array([1.0, 10.0]) * (t + 1) for t in range(5)]
+    out = []
+    for t in range(5):
+        out += acc.push(obs[t], obs[t] + 0.5, rew[t], obs[t + 1], episode_end=t == 4)
+    assert len(out) == 5
+    for start, (o, a, r, nxt, disc) in enumerate(out):
+        k = min(3, 5 - start)
+        np.testing.assert_array_equal(o, obs[start])
+        np.testing.assert_array_equal(a, obs[start] + 0.5)
+        np.testing.assert_allclose(r, sum(gamma**i * rew[start + i] for i in range(k)))
+        np.testing.assert_array_equal(nxt, obs[min(start + 3, 5)])
+        assert disc == pytest.approx(gamma**k)
+    assert acc.push(obs[0], obs[0], rew[0], obs[1], episode_end=False) == []  # a new episode
+
+
+def test_one_step_returns_are_the_plain_transitions() -> None:
+    acc = NStepReturns(1, 0.99)
+    o, a, r, n = np.ones((2, 3)), np.zeros((2, 1)), np.array([-1.0, -2.0]), np.full((2, 3), 2.0)
+    [(o1, a1, r1, n1, d1)] = acc.push(o, a, r, n, episode_end=False)
+    np.testing.assert_array_equal(o1, o)
+    np.testing.assert_array_equal(a1, a)
+    np.testing.assert_array_equal(r1, r)
+    np.testing.assert_array_equal(n1, n)
+    assert d1 == 0.99
+    with pytest.raises(ValueError, match="n_step"):
+        NStepReturns(0, 0.99)
