@@ -50,6 +50,7 @@ arithmetic.
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 from collections.abc import Sequence
 from typing import NamedTuple
@@ -78,6 +79,8 @@ _R_TOL_M = 1e-6
 _VR_TOL_M_S = 1e-3
 """Inward radial speed above which a load at full length is leaving it (slack)."""
 _GROUND_TOL_M = 1e-9
+_PACK_STATE = struct.Struct("=25d").pack
+"""The 25 floats of a state snapshot as native doubles (numpy reads them without copying)."""
 _TENSION_TOL = 1e-9
 """Tension below this fraction of the load's weight counts as none (round-off in free fall)."""
 
@@ -335,9 +338,8 @@ class SlungLoadPhysics:
         rates = body_rates_from_quats(q_start, self._q, dt_s)
         vd = self._vd
         self._acc_d = ((vd[0] - v_start[0]) / dt_s, (vd[1] - v_start[1]) / dt_s, (vd[2] - v_start[2]) / dt_s)
-        # one array, eight read-only views: cheaper than eight small arrays
-        buf = np.fromiter((*self._pd, *vd, *self._q, *rates, *self._pl, *self._vl, *self._acc_d, *wind), np.float64, 25)
-        buf.flags.writeable = False
+        # one read-only array over packed bytes, eight views: cheaper than eight small arrays
+        buf = np.frombuffer(_PACK_STATE(*self._pd, *vd, *self._q, *rates, *self._pl, *self._vl, *self._acc_d, *wind))
         # positional (the field order of PhysicsState): cheaper than fourteen keywords
         self._state = PhysicsState(
             self._t,

@@ -277,6 +277,26 @@ def test_bad_input_is_rejected() -> None:
     assert ph.state.t_s == 0.0
 
 
+def test_snapshots_and_commands_are_immutable() -> None:
+    """A state handed out cannot be changed by its reader, nor a command once validated."""
+    cfg = VehicleConfig.default()
+    ph = SlungLoadPhysics(cfg, np.random.default_rng(0), hover_state(cfg, (0.0, 0.0, -2.0)))
+    st = ph.step(0.004, AttitudeCommand.level(cfg.hover_thrust_nd))
+    for arr in (st.drone_pos_ned_m, st.drone_vel_ned_m_s, st.drone_q_wxyz, st.drone_rates_rad_s,
+                st.load_pos_ned_m, st.load_vel_ned_m_s, st.drone_acc_ned_m_s2, st.wind_ned_m_s):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 1.0
+    with pytest.raises(AttributeError):
+        st.t_s = 1.0
+    before = st.drone_pos_ned_m.copy()
+    ph.step(0.004, AttitudeCommand.level(1.0))
+    np.testing.assert_array_equal(st.drone_pos_ned_m, before)  # the next step made a new snapshot
+    cmd = AttitudeCommand((2.0, 0.0, 0.0, 0.0), 0.5)
+    assert cmd.q_wxyz == (1.0, 0.0, 0.0, 0.0)  # normalized on creation
+    with pytest.raises(AttributeError):
+        cmd.thrust_nd = 0.9
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     commands=st.lists(
