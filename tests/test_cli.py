@@ -34,9 +34,11 @@ def test_demo_writes_residuals_and_figure(tmp_path):
 
 
 @pytest.mark.parametrize("bad", [["--n-step", "0"], ["--n-envs", "-2"], ["--batch-size", "x"],
-                                 ["--steps", "0"]])
+                                 ["--steps", "0"], ["--init-angle-noise", "4"],
+                                 ["--init-angle-noise", "nan"]])
 def test_policies_train_rejects_bad_counts_before_training(bad, tmp_path, capsys):
-    """A count that is not a positive integer is a usage error (exit 2), before any training."""
+    """A count that is not a positive integer, or a start spread beyond pi, is a usage error
+    (exit 2), before any training."""
     from policies.cli import main
 
     with pytest.raises(SystemExit) as exc:

@@ -81,9 +81,11 @@ def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # critic to fit at Adam's step size: the first swing-up came 8 % and 20 % sooner in
     # transitions at seeds 0 and 1)
     n_envs = args.n_envs or 16
+    angle_noise = 0.2 if args.init_angle_noise is None else args.init_angle_noise
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
                                              trig_observation=not args.angle_obs,
-                                             init_angle_noise_rad=0.2, init_rate_noise=0.2))
+                                             init_angle_noise_rad=angle_noise,
+                                             init_rate_noise=0.2))
     cfg = replace(_cfg(args, 400_000, 200 * n_envs, reward_scale=0.1), actor_out_init=None,
                   noise_spread=4.0)
 

@@ -37,6 +37,17 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _angle_spread(text: str) -> float:
+    """argparse type: a half-width in radians, in [0, pi]."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and 0.0 <= value <= math.pi + 1e-9):
+        raise argparse.ArgumentTypeError(f"must be in [0, pi], got {value}")
+    return min(value, math.pi)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``policies train``."""
     p.add_argument("system", choices=("pendulum", "slung-load"))
@@ -60,6 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stop-after-successes", type=int, default=0)
     p.add_argument("--lag-tau-max", type=float, default=None,
                    help="accel form: max normalized action-lag time constant (default 0.3)")
+    p.add_argument("--init-angle-noise", type=_angle_spread, default=None, metavar="RAD",
+                   help="pendulum: half-width of the uniform start-angle spread about hanging "
+                   "(default 0.2; pi: any angle)")
     p.add_argument("--angle-obs", action="store_true",
                    help="pendulum: observe the wrapped angle instead of its cos and sin")
     p.add_argument("--out", type=Path, required=True, help="artifact directory")
