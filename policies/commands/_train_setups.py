@@ -73,21 +73,25 @@ def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
 
 def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # Updates are the cost and copies started alike stay alike: 16 copies at 0.125 updates per
-    # transition (800 updates per episode), started within 0.2 rad / 0.2 rad/s of hanging
-    # (the evaluation starts exactly hanging) and exploring with 1x..4x the paper's noise;
-    # evaluated every half episode (200 batch steps: the batched evaluation costs about 1 %
-    # of the updates in between), so a policy that works is found soon after it does; rewards
-    # scaled by 0.1 inside the critic (Q of order -100 instead of -1000 hanging down, for the
-    # critic to fit at Adam's step size: the first swing-up came 8 % and 20 % sooner in
-    # transitions at seeds 0 and 1)
+    # transition (800 updates per episode), exploring with 1x..4x the paper's noise; evaluated
+    # every half episode (200 batch steps: the batched evaluation costs about 1 % of the
+    # updates in between), so a policy that works is found soon after it does; rewards scaled
+    # by 0.1 inside the critic (Q of order -100 instead of -1000 hanging down, for the critic
+    # to fit at Adam's step size). Episodes start at any angle (uniform on the circle, rates
+    # within 0.2), the evaluation exactly hanging: the copies that start near the top teach
+    # the critic the balance early, and the swing-up is learnt towards it; TD targets over 3
+    # transitions carry the reward of reaching the top back to the swing sooner. First
+    # swing-up (bench/train_pendulum.py, seeds 0/1/2, on the 2.25 GHz EPYC): 19 202 / 28 802 /
+    # 29 602 updates with starts within 0.2 rad of hanging and one-step targets; 12 402 /
+    # 13 602 / 12 402 with starts anywhere; 5 202 / 10 002 / 9 202 with both.
     n_envs = args.n_envs or 16
-    angle_noise = 0.2 if args.init_angle_noise is None else args.init_angle_noise
+    angle_noise = math.pi if args.init_angle_noise is None else args.init_angle_noise
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
                                              trig_observation=not args.angle_obs,
                                              init_angle_noise_rad=angle_noise,
                                              init_rate_noise=0.2))
-    cfg = replace(_cfg(args, 400_000, 200 * n_envs, reward_scale=0.1), actor_out_init=None,
-                  noise_spread=4.0)
+    cfg = replace(_cfg(args, 400_000, 200 * n_envs, reward_scale=0.1, n_step=3),
+                  actor_out_init=None, noise_spread=4.0)
 
     def spec(act: ddpg.ActorFn) -> PolicySpec:
         return PolicySpec(act=act, homogeneous=not dr, action_limit_nd=env.action_limit,

@@ -73,7 +73,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="accel form: max normalized action-lag time constant (default 0.3)")
     p.add_argument("--init-angle-noise", type=_angle_spread, default=None, metavar="RAD",
                    help="pendulum: half-width of the uniform start-angle spread about hanging "
-                   "(default 0.2; pi: any angle)")
+                   "(default pi: any angle; the evaluation starts hanging)")
     p.add_argument("--angle-obs", action="store_true",
                    help="pendulum: observe the wrapped angle instead of its cos and sin")
     p.add_argument("--out", type=Path, required=True, help="artifact directory")
