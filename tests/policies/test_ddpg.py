@@ -13,10 +13,11 @@ from policies.envs import PendulumBatchEnv, PendulumEnvConfig
 from policies.evaluation import EvalResult
 
 
-def _run(seed: int) -> tuple[list[float], dict[str, np.ndarray], list[EvalResult]]:
+def _run(seed: int, n_step: int = 1) -> tuple[list[float], dict[str, np.ndarray], list[EvalResult]]:
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=8, horizon=100))
     cfg = DDPGConfig(seed=seed, total_env_steps=3200, learning_starts=800, batch_size=64,
-                     updates_per_env_step=0.25, eval_every_env_steps=1600, progress=False)
+                     updates_per_env_step=0.25, eval_every_env_steps=1600, progress=False,
+                     n_step=n_step)
     seen: list[EvalResult] = []
 
     def evaluate(act):  # type: ignore[no-untyped-def]
@@ -30,9 +31,10 @@ def _run(seed: int) -> tuple[list[float], dict[str, np.ndarray], list[EvalResult
     return res.critic_losses, res.actor.layers_numpy(), seen
 
 
-def test_train_is_deterministic_and_the_critic_learns() -> None:
-    losses_a, w_a, evals = _run(5)
-    losses_b, w_b, _ = _run(5)
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_train_is_deterministic_and_the_critic_learns(n_step: int) -> None:
+    losses_a, w_a, evals = _run(5, n_step)
+    losses_b, w_b, _ = _run(5, n_step)
     assert losses_a == losses_b
     for k in w_a:
         np.testing.assert_array_equal(w_a[k], w_b[k])
