@@ -10,7 +10,9 @@ Networks (section "Model Training"): actor ``obs -> 400 -> ReLU -> 300 -> ReLU
 -> act -> tanh -> x action_limit``; critic with an observation branch
 ``obs -> 400 -> ReLU -> 300`` and an action branch ``act -> 300``, summed,
 ReLU, linear output. Adam 1e-4 (actor) / 1e-3 (critic), gamma 0.99, Gaussian
-exploration noise of variance 0.6 in the action's units.
+exploration noise of variance 0.6 in the action's units. TD targets over
+``n_step`` transitions (:class:`NStepReturns`; 1, the default, is DDPG's own
+one-step target; the pendulum trains with 3, see ``policies/zoo/README.md``).
 
 Speed: the cost is the gradient update, not the environment, so ``n_envs``
 copies are stepped as one numpy batch and only ``updates_per_env_step`` (< 1)
