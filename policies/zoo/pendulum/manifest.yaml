@@ -36,13 +36,13 @@ training:
   command: policies train pendulum --seed 0 --steps 400000 --out policies/zoo/pendulum
     --no-progress
   seed: 0
-  git_commit: 6b0955a8d4415cc89693d8e4479383053b441b77
-  wall_time_s: 1998.6
+  git_commit: 41a5ae63526f30a4a6f57febea0ff4fccb744d6b
+  wall_time_s: 1116.5
   env_steps: 400000
   updates: 48402
-  checkpoint_env_step: 384000
-  first_success_env_step: 204800
-  first_success_wall_s: 951.1
+  checkpoint_env_step: 108800
+  first_success_env_step: 64000
+  first_success_wall_s: 157.9
   torch_version: 2.13.0+cpu
   hyperparameters:
     seed: 0
@@ -58,8 +58,9 @@ training:
     noise_spread: 4.0
     learning_starts: 12800
     updates_per_env_step: 0.125
-    reward_scale: 1.0
-    eval_every_env_steps: 12800
+    reward_scale: 0.1
+    n_step: 3
+    eval_every_env_steps: 3200
     stop_after_successes: 0
     hidden:
     - 400
@@ -71,15 +72,15 @@ final_evaluation:
   grid_scaled_limit:
     points: 24.0
     successes: 24.0
-    ts_itae_mean: 112.8251814702731
-    ts_itae_spread: 2.2751563847007127e-11
+    ts_itae_mean: 114.10190172828356
+    ts_itae_spread: 1.1552572233298366e-11
   grid_fixed_50nm:
     points: 24.0
     successes: 17.0
-    ts_itae_mean: 112.82518147048111
-    ts_itae_spread: 2.2443226896920775e-11
+    ts_itae_mean: 114.10190172834108
+    ts_itae_spread: 1.1552572233292543e-11
   nominal_30nm:
     points: 1.0
     successes: 1.0
-    ts_itae_mean: 112.82518102400941
+    ts_itae_mean: 114.10190228962323
     ts_itae_spread: 0.0
