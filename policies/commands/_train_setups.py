@@ -81,9 +81,11 @@ def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # within 0.2), the evaluation exactly hanging: the copies that start near the top teach
     # the critic the balance early, and the swing-up is learnt towards it; TD targets over 3
     # transitions carry the reward of reaching the top back to the swing sooner. First
-    # swing-up (bench/train_pendulum.py, seeds 0/1/2, on the 2.25 GHz EPYC): 19 202 / 28 802 /
-    # 29 602 updates with starts within 0.2 rad of hanging and one-step targets; 12 402 /
-    # 13 602 / 12 402 with starts anywhere; 5 202 / 10 002 / 9 202 with both.
+    # swing-up (bench/train_pendulum.py --only ours, seeds 0/1/2, on the 2.25 GHz EPYC):
+    # 19 202 / 28 802 / 29 602 updates with starts within 0.2 rad of hanging and one-step
+    # targets; 12 402 / 13 602 / 12 402 with starts anywhere (--init-angle-noise 3.14159);
+    # 5 202 / 10 002 / 9 202 with both; at these defaults (pi) 6 402 / 10 802 / none by 23 202
+    # (seed 2 held 4 of the 6 evaluation cases for 150 000 transitions; see README).
     n_envs = args.n_envs or 16
     angle_noise = math.pi if args.init_angle_noise is None else args.init_angle_noise
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
