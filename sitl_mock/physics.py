@@ -97,9 +97,9 @@ class AttitudeCommand(_AttitudeCommandFields):
     ``(w, x, y, z)`` float tuple (what the physics reads). ``thrust_nd`` is the
     collective thrust as a fraction of the maximum thrust (SET_ATTITUDE_TARGET's
     thrust field); the physics clips it to [0, 1]. Raises ValueError on a
-    non-finite or zero quaternion or a non-finite thrust. Immutable (a named
-    tuple: the controller builds one per frame, and a frozen dataclass costs
-    four times as much to build).
+    non-finite or zero quaternion or a non-finite thrust. Immutable: a named
+    tuple (the controller builds one per frame; a frozen dataclass costs more to
+    build); ``_replace`` would skip the validation, so build a new one instead.
     """
 
     __slots__ = ()
