@@ -87,7 +87,7 @@ def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # 5 202 / 10 002 / 9 202 with both; at these defaults (pi) 6 402 / 10 802 / none by 23 202
     # (seed 2 held 4 of the 6 evaluation cases for 150 000 transitions; see README).
     n_envs = args.n_envs or 16
-    angle_noise = math.pi if args.init_angle_noise is None else args.init_angle_noise
+    angle_noise = math.pi if args.init_angle_noise is None else tuple(args.init_angle_noise)
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
                                              trig_observation=not args.angle_obs,
                                              init_angle_noise_rad=angle_noise,

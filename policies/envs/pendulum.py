@@ -50,8 +50,9 @@ class PendulumEnvConfig:
     """Steps per episode (20 s)."""
     substeps: int = 2
     """RK4 sub-steps per sample period."""
-    init_angle_noise_rad: float = 0.0
-    """Half-width of a uniform perturbation of the initial angle (0: exactly hanging)."""
+    init_angle_noise_rad: float | tuple[float, ...] = 0.0
+    """Half-width of a uniform perturbation of the initial angle (0: exactly hanging; pi: any
+    angle); a tuple gives copy ``i`` the half-width ``[i % len]`` (a mix of start spreads)."""
     init_rate_noise: float = 0.0
     """Half-width of a uniform perturbation of the initial rate (observation units)."""
     trig_observation: bool = False
@@ -93,6 +94,11 @@ class PendulumBatchEnv:
         self.actor_obs_dim = len(self.observation_names)
         # critic-only features under DR: the episode's mass and length (normalized to ~1)
         self.obs_dim = self.actor_obs_dim + (2 if dr else 0)
+        spread = np.asarray(config.init_angle_noise_rad, dtype=np.float64).reshape(-1)
+        if spread.size == 0 or not np.all(np.isfinite(spread)) or np.any(spread < 0.0):
+            raise ValueError(f"init_angle_noise_rad must be finite and >= 0, got "
+                             f"{config.init_angle_noise_rad!r}")
+        self._angle_spread: F64 = np.resize(spread, self.n_envs)
         self._x: F64 = np.zeros((self.n_envs, 2))
         self._m: F64 = np.ones(self.n_envs)
         self._l: F64 = np.full(self.n_envs, G_M_S2)
@@ -108,7 +114,7 @@ class PendulumBatchEnv:
         """Hanging down (plus the configured perturbation); DR draws m and l."""
         c, n = self.config, self.n_envs
         self._x = np.zeros((n, 2))
-        self._x[:, 0] = np.pi + rng.uniform(-1.0, 1.0, n) * c.init_angle_noise_rad
+        self._x[:, 0] = np.pi + rng.uniform(-1.0, 1.0, n) * self._angle_spread
         self._x[:, 1] = rng.uniform(-1.0, 1.0, n) * c.init_rate_noise
         if c.domain_randomization:
             self._m = rng.uniform(*c.mass_range_kg, n)

@@ -36,6 +36,23 @@ def test_pendulum_starts_hanging_and_follows_eqab() -> None:
     np.testing.assert_allclose(r, r_ref, rtol=1e-5)
 
 
+def test_pendulum_start_spreads_are_dealt_to_the_copies_in_turn() -> None:
+    """(0.2, pi): even copies start within 0.2 rad of hanging, odd ones anywhere on the circle."""
+    env = PendulumBatchEnv(PendulumEnvConfig(n_envs=400, init_angle_noise_rad=(0.2, math.pi)))
+    rng = np.random.default_rng(4)
+    env.reset(rng)
+    off = np.abs(env.state[:, 0] - math.pi)
+    assert off[0::2].max() <= 0.2 and off[1::2].max() > 2.5
+    same = PendulumBatchEnv(PendulumEnvConfig(n_envs=400, init_angle_noise_rad=0.2))
+    same.reset(np.random.default_rng(4))
+    one = PendulumBatchEnv(PendulumEnvConfig(n_envs=400, init_angle_noise_rad=(0.2,)))
+    one.reset(np.random.default_rng(4))
+    np.testing.assert_array_equal(same.state, one.state)  # a 1-tuple is the scalar
+    for bad in ((), (-0.1,), (float("nan"), 1.0)):
+        with pytest.raises(ValueError, match="init_angle_noise_rad"):
+            PendulumBatchEnv(PendulumEnvConfig(n_envs=4, init_angle_noise_rad=bad))
+
+
 def test_pendulum_dr_draws_parameters_in_range() -> None:
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=200, domain_randomization=True))
     obs = env.reset(np.random.default_rng(1))
