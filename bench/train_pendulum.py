@@ -11,10 +11,9 @@ tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. 
 differ where the trainers differ: ours is exactly ``policies train pendulum`` (16 copies
 as one numpy batch started anywhere on the circle, 1x-4x the paper's noise, 0.125 updates
 per transition, 3-step TD targets, rewards scaled by 0.1 inside the critic); SB3 steps one
-environment (started hanging, as the task defines it) and
-makes one update per transition (its default, train_freq=1, gradient_steps=1), and its
-critic concatenates observation and action (SB3's architecture) instead of the paper's
-two branches. Both are checked by the same success evaluation (swing up and hold from
+environment (started hanging, as the task defines it) and makes one update per transition
+(its default, train_freq=1, gradient_steps=1), and its critic concatenates observation and
+action (SB3's architecture) instead of the paper's two branches. Both are checked by the same success evaluation (swing up and hold from
 hanging down at 30 and 50 N m, plus two perturbed starts) every 3 200 transitions (ours,
 half an episode of its 16 copies) / 4 000 transitions (SB3); the clock stops at the
 first success. The two run at the same time in two processes (one torch thread each), so
@@ -149,13 +148,13 @@ def main() -> None:
     out: dict[str, Any] = {"bench": "train_pendulum", "seed": args.seed,
                            "max_minutes": args.max_minutes, "torch": torch.__version__,
                            "python": platform.python_version(), "ours_args": list(extra)}
-    jobs = {"ours": run_ours, "sb3_ddpg": run_sb3}
+    jobs: dict[str, tuple[Any, tuple[Any, ...]]] = {
+        "ours": (run_ours, (args.seed, max_s, extra)), "sb3_ddpg": (run_sb3, (args.seed, max_s))}
     if args.only is not None:
         jobs = {k: v for k, v in jobs.items() if k.startswith(args.only)}
     # the two trainers run at the same time, one process (one torch thread) each
     with mp.get_context("spawn").Pool(len(jobs)) as pool:
-        pending = {k: pool.apply_async(fn, (args.seed, max_s, extra) if k == "ours" else
-                                       (args.seed, max_s)) for k, fn in jobs.items()}
+        pending = {k: pool.apply_async(fn, fn_args) for k, (fn, fn_args) in jobs.items()}
         for k, res in pending.items():
             out[k] = res.get()
     o, s = out.get("ours", {}), out.get("sb3_ddpg", {})

@@ -165,7 +165,8 @@ class ReplayBuffer:
     """Preallocated float32 ring buffer of ``(obs, act, reward, next_obs, discount)``.
 
     ``discount`` multiplies the target critic's value of ``next_obs`` in the TD
-    target: ``gamma ** k`` for a ``k``-step transition, 0 for a terminal one.
+    target: ``gamma ** k`` for a ``k``-step transition (these tasks end by a time limit
+    only, so every transition bootstraps).
     """
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int) -> None:
