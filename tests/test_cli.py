@@ -46,3 +46,24 @@ def test_policies_train_rejects_bad_counts_before_training(bad, tmp_path, capsys
     assert exc.value.code == 2
     assert bad[0] in capsys.readouterr().err
     assert not (tmp_path / "p").exists()
+
+
+def test_pendulum_training_starts_half_near_hanging_half_anywhere_by_default():
+    """`policies train pendulum` deals the start spreads (0.2, pi) to its copies; the option
+    replaces them."""
+    import argparse
+    import math
+
+    import numpy as np
+
+    from policies.commands import _train_setups, train
+
+    parser = argparse.ArgumentParser()
+    train.add_arguments(parser)
+
+    def spreads(*extra: str) -> list[float]:
+        args = parser.parse_args(["pendulum", "--out", "unused", *extra])
+        return np.atleast_1d(_train_setups.make_setup("pendulum", args).env.config.init_angle_noise_rad).tolist()
+
+    assert spreads() == [0.2, math.pi] == spreads("--dr")
+    assert spreads("--init-angle-noise", "1.5") == [1.5]

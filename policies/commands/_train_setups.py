@@ -59,6 +59,10 @@ class TrainSetup:
     final_evaluation: Callable[[Policy], dict[str, Any]]
 
 
+START_SPREADS_RAD = (0.2, math.pi)
+"""Pendulum start-angle spreads about hanging, dealt to the copies in turn (``--init-angle-noise``)."""
+
+
 def _cfg(args: argparse.Namespace, steps: int, eval_every: int,
          reward_scale: float = 1.0, n_step: int = 1) -> ddpg.DDPGConfig:
     return ddpg.DDPGConfig(
@@ -77,17 +81,19 @@ def _pendulum(args: argparse.Namespace, dr: bool) -> TrainSetup:
     # every half episode (200 batch steps: the batched evaluation costs about 1 % of the
     # updates in between), so a policy that works is found soon after it does; rewards scaled
     # by 0.1 inside the critic (Q of order -100 instead of -1000 hanging down, for the critic
-    # to fit at Adam's step size). Episodes start at any angle (uniform on the circle, rates
-    # within 0.2), the evaluation exactly hanging: the copies that start near the top teach
-    # the critic the balance early, and the swing-up is learnt towards it; TD targets over 3
-    # transitions carry the reward of reaching the top back to the swing sooner. First
-    # swing-up (bench/train_pendulum.py --only ours, seeds 0/1/2, on the 2.25 GHz EPYC):
-    # 19 202 / 28 802 / 29 602 updates with starts within 0.2 rad of hanging and one-step
-    # targets; 12 402 / 13 602 / 12 402 with starts anywhere (--init-angle-noise 3.14159);
-    # 5 202 / 10 002 / 9 202 with both; at these defaults (pi) 6 402 / 10 802 / none by 23 202
-    # (seed 2 held 4 of the 6 evaluation cases for 150 000 transitions; see README).
+    # to fit at Adam's step size). Half the copies start within 0.2 rad of hanging, half
+    # anywhere on the circle (rates within 0.2); the evaluation starts exactly hanging. The
+    # copies that start near the top teach the critic the balance early and the swing-up is
+    # learnt towards it; those near hanging keep the task's own start in the data (with
+    # starts anywhere alone, one seed held 4 of the 6 evaluation cases for 150 000
+    # transitions). TD targets over 3 transitions carry the reward of reaching the top back
+    # to the swing sooner. First swing-up (bench/train_pendulum.py --only ours, seeds
+    # 0/1/2, on the 2.25 GHz EPYC): 19 202 / 28 802 / 29 602 updates with starts within
+    # 0.2 rad and one-step targets; 12 402 / 13 602 / 12 402 with starts anywhere; 6 402 /
+    # 10 802 / none by 23 202 with starts anywhere and 3-step targets; 6 402 / 7 202 / 4 802
+    # (seed 3: 13 202) with these defaults (see README).
     n_envs = args.n_envs or 16
-    angle_noise = math.pi if args.init_angle_noise is None else tuple(args.init_angle_noise)
+    angle_noise = START_SPREADS_RAD if args.init_angle_noise is None else tuple(args.init_angle_noise)
     env = PendulumBatchEnv(PendulumEnvConfig(n_envs=n_envs, domain_randomization=dr,
                                              trig_observation=not args.angle_obs,
                                              init_angle_noise_rad=angle_noise,

@@ -73,8 +73,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="accel form: max normalized action-lag time constant (default 0.3)")
     p.add_argument("--init-angle-noise", type=_angle_spread, nargs="+", default=None,
                    metavar="RAD", help="pendulum: half-width of the uniform start-angle spread "
-                   "about hanging (default pi: any angle; the evaluation starts hanging); "
-                   "several values are dealt to the copies in turn")
+                   "about hanging; several values are dealt to the copies in turn (default 0.2 "
+                   "and pi: half near hanging, half anywhere; the evaluation starts hanging)")
     p.add_argument("--angle-obs", action="store_true",
                    help="pendulum: observe the wrapped angle instead of its cos and sin")
     p.add_argument("--out", type=Path, required=True, help="artifact directory")
