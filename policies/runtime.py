@@ -7,7 +7,8 @@
 ``Policy.act`` runs the 400-300 actor in float32 on buffers allocated once at
 load time: the observation is copied into a preallocated input vector and
 every hidden layer writes into its own preallocated output (``np.dot(...,
-out=)``, in-place bias and ReLU); the output layer of a one-action policy is
+out=)``, the bias folded into the product as a last weight row against a
+constant 1 in the input, in-place ReLU); the output layer of a one-action policy is
 a dot product and a float64 tanh. A call allocates no array but the small
 float64 result it returns (a fresh array of shape (n_act,), safe to keep).
 It equals the torch actor to 1e-6 in units of the action limit. The observation
@@ -41,14 +42,20 @@ class Policy:
     def __init__(self, manifest: PolicyManifest,
                  layers: list[tuple[NDArray[np.float32], NDArray[np.float32]]]) -> None:
         self.manifest = manifest
-        (self._w0, self._b0), (self._w1, self._b1), (self._w2, self._b2) = layers
-        self.n_obs = self._w0.shape[0]
+        (w0, b0), (w1, b1), (self._w2, self._b2) = layers
+        self.n_obs = w0.shape[0]
         self.n_act = self._w2.shape[1]
         self._limit = np.float32(manifest.action_limit_nd)
         self._limit_f = float(manifest.action_limit_nd)
-        self._x = np.zeros(self.n_obs, dtype=np.float32)
-        self._h0 = np.zeros(self._w0.shape[1], dtype=np.float32)
-        self._h1 = np.zeros(self._w1.shape[1], dtype=np.float32)
+        # the hidden layers' biases ride in their products: each input vector ends in a
+        # constant 1 and each weight matrix in its bias row (two numpy calls fewer per act)
+        self._w0a = np.ascontiguousarray(np.vstack([w0, b0[None, :]]), dtype=np.float32)
+        self._w1a = np.ascontiguousarray(np.vstack([w1, b1[None, :]]), dtype=np.float32)
+        self._xa = np.ones(self.n_obs + 1, dtype=np.float32)
+        self._x = self._xa[: self.n_obs]
+        self._h0a = np.ones(w0.shape[1] + 1, dtype=np.float32)
+        self._h0 = self._h0a[: w0.shape[1]]
+        self._h1 = np.zeros(w1.shape[1], dtype=np.float32)
         self._y = np.zeros(self.n_act, dtype=np.float32)
         # ReLU against preallocated zeros: a Python 0.0 would be converted on every call
         self._z0 = np.zeros_like(self._h0)
@@ -68,11 +75,9 @@ class Policy:
         if total - total != 0.0:  # inf or nan somewhere
             raise ValueError(f"observation holds a non-finite value: {obs!r}")
         h0, h1 = self._h0, self._h1
-        np.dot(x, self._w0, out=h0)
-        np.add(h0, self._b0, out=h0)
+        np.dot(self._xa, self._w0a, out=h0)  # W0 x + b0
         np.maximum(h0, self._z0, out=h0)
-        np.dot(h0, self._w1, out=h1)
-        np.add(h1, self._b1, out=h1)
+        np.dot(self._h0a, self._w1a, out=h1)  # W1 h0 + b1
         np.maximum(h1, self._z1, out=h1)
         if self._w2_col is not None:  # one action: a dot product and a scalar tanh
             pre = float(h1.dot(self._w2_col)) + self._b2_scalar
@@ -89,8 +94,9 @@ class Policy:
         x = np.asarray(obs, dtype=np.float32)
         if x.ndim != 2 or x.shape[1] != self.n_obs:
             raise ValueError(f"observations must have shape (n, {self.n_obs}), got {x.shape}")
-        h = np.maximum(x @ self._w0 + self._b0, 0.0)
-        h = np.maximum(h @ self._w1 + self._b1, 0.0)
+        w0a, w1a = self._w0a, self._w1a
+        h = np.maximum(x @ w0a[:-1] + w0a[-1], 0.0)
+        h = np.maximum(h @ w1a[:-1] + w1a[-1], 0.0)
         out: NDArray[np.float64] = (np.tanh(h @ self._w2 + self._b2)
                                     * self._limit).astype(np.float64)
         return out

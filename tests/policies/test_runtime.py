@@ -88,11 +88,19 @@ def test_act_returns_fresh_arrays(random_artifact: tuple[Path, Actor]) -> None:
 
 
 def test_act_rejects_bad_observations(random_artifact: tuple[Path, Actor]) -> None:
+    """Bad observations raise and leave the preallocated buffers (with the constant 1 the
+    biases ride on) as they were: the next action is the one of a fresh policy."""
     pol = load_policy(random_artifact[0])
-    with pytest.raises(ValueError, match="4 numbers"):
-        pol.act(np.zeros(3))
-    with pytest.raises(ValueError, match="non-finite"):
-        pol.act(np.array([0.0, np.nan, 0.0, 0.0]))
+    good = np.array([0.3, -0.2, 0.1, 0.4])
+    before = pol.act(good)
+    for bad in (np.zeros(3), np.zeros(5), [1.0, 2.0, "x", 3.0]):
+        with pytest.raises(ValueError, match="4 numbers"):
+            pol.act(bad)
+    for bad in ([0.0, np.nan, 0.0, 0.0], [np.inf, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, -np.inf]):
+        with pytest.raises(ValueError, match="non-finite"):
+            pol.act(np.array(bad))
+    np.testing.assert_array_equal(pol.act(good), before)
+    np.testing.assert_array_equal(before, load_policy(random_artifact[0]).act(good))
 
 
 def test_runtime_does_not_import_torch() -> None:
