@@ -36,13 +36,13 @@ training:
   command: policies train pendulum --seed 0 --steps 400000 --out policies/zoo/pendulum
     --no-progress
   seed: 0
-  git_commit: 41a5ae63526f30a4a6f57febea0ff4fccb744d6b
-  wall_time_s: 1116.5
+  git_commit: 83e9a54e7e4f7f846deea01bc42f9e47b34ea4ec
+  wall_time_s: 744.4
   env_steps: 400000
   updates: 48402
-  checkpoint_env_step: 108800
+  checkpoint_env_step: 169600
   first_success_env_step: 64000
-  first_success_wall_s: 157.9
+  first_success_wall_s: 117.1
   torch_version: 2.13.0+cpu
   hyperparameters:
     seed: 0
@@ -72,15 +72,15 @@ final_evaluation:
   grid_scaled_limit:
     points: 24.0
     successes: 24.0
-    ts_itae_mean: 114.10190172828356
-    ts_itae_spread: 1.1552572233298366e-11
+    ts_itae_mean: 112.35834849519308
+    ts_itae_spread: 6.869814822886518e-11
   grid_fixed_50nm:
     points: 24.0
     successes: 17.0
-    ts_itae_mean: 114.10190172834108
-    ts_itae_spread: 1.1552572233292543e-11
+    ts_itae_mean: 112.35834849436924
+    ts_itae_spread: 6.86981482293689e-11
   nominal_30nm:
     points: 1.0
     successes: 1.0
-    ts_itae_mean: 114.10190228962323
+    ts_itae_mean: 112.35834841006825
     ts_itae_spread: 0.0
