@@ -36,11 +36,11 @@ training:
   command: policies train pendulum --dr --seed 0 --steps 300000 --stop-after-successes
     3 --out policies/zoo/pendulum_dr --no-progress
   seed: 0
-  git_commit: 4131585ce743de8934b1350f4a6330449abd65c8
-  wall_time_s: 1690.9
+  git_commit: cfc4d0163042bece59a1bc236436819747a73adf
+  wall_time_s: 677.3
   env_steps: 300000
   updates: 35902
-  checkpoint_env_step: 294400
+  checkpoint_env_step: 201600
   first_success_env_step: null
   first_success_wall_s: null
   torch_version: 2.13.0+cpu
@@ -58,8 +58,9 @@ training:
     noise_spread: 4.0
     learning_starts: 12800
     updates_per_env_step: 0.125
-    reward_scale: 1.0
-    eval_every_env_steps: 12800
+    reward_scale: 0.1
+    n_step: 3
+    eval_every_env_steps: 3200
     stop_after_successes: 3
     hidden:
     - 400
@@ -70,16 +71,16 @@ training:
 final_evaluation:
   grid_scaled_limit:
     points: 24.0
-    successes: 3.0
-    ts_itae_mean: 121.09297700245486
-    ts_itae_spread: 0.0779453482030069
+    successes: 6.0
+    ts_itae_mean: 108.38751939219503
+    ts_itae_spread: 0.02283848809224788
   grid_fixed_50nm:
     points: 24.0
-    successes: 10.0
-    ts_itae_mean: 54.422804975929374
-    ts_itae_spread: 2.0098401320263823
+    successes: 11.0
+    ts_itae_mean: 54.51374664090729
+    ts_itae_spread: 1.9745709416511725
   nominal_30nm:
     points: 1.0
     successes: 1.0
-    ts_itae_mean: 125.37349460214904
+    ts_itae_mean: 110.09871560404513
     ts_itae_spread: 0.0
