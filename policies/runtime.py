@@ -62,6 +62,7 @@ class Policy:
         self._z1 = np.zeros_like(self._h1)
         self._w2_col = np.ascontiguousarray(self._w2[:, 0]) if self.n_act == 1 else None
         self._b2_scalar = float(self._b2[0])
+        self._one = np.zeros(1)  # the result's template: a copy is cheaper than np.array([v])
 
     def act(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Action (n_act,) float64, a fresh array, for one observation (n_obs,)."""
@@ -75,16 +76,17 @@ class Policy:
         if total - total != 0.0:  # inf or nan somewhere
             raise ValueError(f"observation holds a non-finite value: {obs!r}")
         h0, h1 = self._h0, self._h1
-        np.dot(self._xa, self._w0a, out=h0)  # W0 x + b0
+        self._xa.dot(self._w0a, h0)  # W0 x + b0 (ndarray.dot, out positional: fewer checks than np.dot)
         np.maximum(h0, self._z0, out=h0)
-        np.dot(self._h0a, self._w1a, out=h1)  # W1 h0 + b1
+        self._h0a.dot(self._w1a, h1)  # W1 h0 + b1
         np.maximum(h1, self._z1, out=h1)
         if self._w2_col is not None:  # one action: a dot product and a scalar tanh
             pre = float(h1.dot(self._w2_col)) + self._b2_scalar
-            out: NDArray[np.float64] = np.array([math.tanh(pre) * self._limit_f])
+            out: NDArray[np.float64] = self._one.copy()
+            out[0] = math.tanh(pre) * self._limit_f
             return out
         y = self._y
-        np.dot(h1, self._w2, out=y)
+        h1.dot(self._w2, y)
         np.add(y, self._b2, out=y)
         np.tanh(y, out=y)
         return y.astype(np.float64) * self._limit_f
