@@ -1,9 +1,11 @@
 """Latency of one ``Policy.act`` call (numpy runtime, one observation); prints ONE JSON object.
 
-    .venv/bin/python bench/policy_latency.py [--policy NAME_OR_DIR] [--calls N]
+    .venv/bin/python bench/policy_latency.py [--policy NAME_OR_DIR] [--calls N] [--blas-threads N]
 
 Without ``--policy`` it uses ``slung_load_accel`` from the zoo if present, else
 a random 400-300 actor written to a temporary artifact by the real save function.
+BLAS runs on one thread, as in the onboard daemon (:func:`policies.runtime.limit_blas_threads`);
+``--blas-threads 0`` leaves numpy's default.
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_info
 
 from policies.artifacts import SCHEMA_VERSION, PolicyManifest, save_artifact
-from policies.runtime import Policy, load_policy, zoo_dir
+from policies.runtime import Policy, limit_blas_threads, load_policy, zoo_dir
 
 
 def _random_policy(tmp: Path) -> Policy:
@@ -41,7 +44,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--policy", default=None)
     ap.add_argument("--calls", type=int, default=20_000)
+    ap.add_argument("--blas-threads", type=int, default=1, help="0: numpy's default")
     args = ap.parse_args()
+    if args.blas_threads > 0:
+        limit_blas_threads(args.blas_threads)
+    blas = threadpool_info()
     with tempfile.TemporaryDirectory() as tmp:
         if args.policy is not None:
             pol, name = load_policy(args.policy), args.policy
@@ -63,6 +70,7 @@ def main() -> None:
     print(json.dumps({"bench": "policy_latency", "policy": name, "calls": args.calls,
                       "n_obs": pol.n_obs, "median_us": round(float(np.median(us)), 2),
                       "p99_us": round(float(np.percentile(us, 99)), 2),
+                      "blas_threads": [b["num_threads"] for b in blas if b["user_api"] == "blas"],
                       "numpy": np.__version__, "python": platform.python_version()}))
 
 

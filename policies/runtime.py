@@ -15,7 +15,8 @@ It equals the torch actor to 1e-6 in units of the action limit. The observation
 must be finite and of the manifest's length, else ``ValueError``. The action
 is bounded by ``manifest.action_limit_nd`` by construction (tanh).
 :meth:`Policy.act_batch` evaluates many observations at once (allocating; for
-offline evaluation).
+offline evaluation). :func:`limit_blas_threads` keeps numpy's BLAS to one thread
+in the onboard process (the daemon calls it at start).
 """
 
 from __future__ import annotations
@@ -25,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import threadpool_limits
 
 from policies.artifacts import ManifestError, PolicyManifest, load_layers, load_manifest
 
-__all__ = ["ManifestError", "Policy", "PolicyManifest", "load_policy", "zoo_dir"]
+__all__ = ["ManifestError", "Policy", "PolicyManifest", "limit_blas_threads", "load_policy", "zoo_dir"]
 
 
 def zoo_dir() -> Path:
@@ -102,6 +104,21 @@ class Policy:
         out: NDArray[np.float64] = (np.tanh(h @ self._w2 + self._b2)
                                     * self._limit).astype(np.float64)
         return out
+
+
+def limit_blas_threads(n: int = 1) -> threadpool_limits:
+    """Limit numpy's BLAS to ``n`` threads for this whole process (threadpoolctl).
+
+    An action is two small matrix-vector products (5 x 400 and 401 x 300); OpenBLAS
+    splits products of this size over its threads, and waking a second thread per call
+    costs more than it saves: ``bench/policy_latency.py`` on the 2.25 GHz EPYC, median
+    14.6 µs with one thread, 16-23 µs with two (and the second core stays free for
+    the rest of the vehicle). The onboard daemon (``companion run``) calls this once at
+    start. Returns the limiter; ``.restore_original_limits()`` undoes it.
+    """
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"BLAS threads must be an integer >= 1, got {n!r}")
+    return threadpool_limits(limits=n, user_api="blas")
 
 
 def load_policy(name_or_path: str | Path) -> Policy:

@@ -71,8 +71,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"companion: cannot fly policy {cfg.policy.name!r}: {exc}", file=sys.stderr)
         return 2
     from companion.daemon import Daemon
+    from policies.runtime import limit_blas_threads
 
     assert isinstance(daemon, Daemon)
+    limit_blas_threads(1)  # an action's products are too small to gain from a second thread
     code = asyncio.run(daemon.run())
     print(f"companion: {daemon.exit_reason} (logs in {run_dir})")
     return code

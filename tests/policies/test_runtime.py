@@ -156,3 +156,26 @@ def test_weights_shape_checked(random_artifact: tuple[Path, Actor]) -> None:
 def test_unknown_policy_name() -> None:
     with pytest.raises(FileNotFoundError):
         load_policy("no_such_policy_anywhere")
+
+
+def test_limit_blas_threads_sets_and_restores_numpy_blas() -> None:
+    """The daemon's one BLAS thread: numpy's BLAS reports 1 under the limit, its own
+    count after ``restore_original_limits``; a count below 1 is refused."""
+    from threadpoolctl import threadpool_info
+
+    from policies.runtime import limit_blas_threads
+
+    def counts() -> list[int]:
+        return [b["num_threads"] for b in threadpool_info() if b["user_api"] == "blas"]
+
+    before = counts()
+    assert before, "numpy's BLAS is not visible to threadpoolctl"
+    limiter = limit_blas_threads(1)
+    try:
+        assert counts() == [1] * len(before)
+    finally:
+        limiter.restore_original_limits()
+    assert counts() == before
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ValueError, match="BLAS threads"):
+            limit_blas_threads(bad)  # type: ignore[arg-type]
