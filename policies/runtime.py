@@ -6,10 +6,10 @@
 
 ``Policy.act`` runs the 400-300 actor in float32 on buffers allocated once at
 load time: the observation is copied into a preallocated input vector and
-every hidden layer writes into its own preallocated output (``np.dot(...,
-out=)``, the bias folded into the product as a last weight row against a
-constant 1 in the input, in-place ReLU); the output layer of a one-action policy is
-a dot product and a float64 tanh. A call allocates no array but the small
+every hidden layer writes into its own preallocated output (``ndarray.dot``
+with ``out``; the bias folded into the product as a last weight row against a
+constant 1 in the input; in-place ReLU); the output layer of a one-action
+policy is a dot product and a float64 tanh. A call allocates no array but the small
 float64 result it returns (a fresh array of shape (n_act,), safe to keep).
 It equals the torch actor to 1e-6 in units of the action limit. The observation
 must be finite and of the manifest's length, else ``ValueError``. The action
@@ -116,7 +116,7 @@ def limit_blas_threads(n: int = 1) -> threadpool_limits:
     the rest of the vehicle). The onboard daemon (``companion run``) calls this once at
     start. Returns the limiter; ``.restore_original_limits()`` undoes it.
     """
-    if not (isinstance(n, int) and n >= 1):
+    if isinstance(n, bool) or not (isinstance(n, int) and n >= 1):
         raise ValueError(f"BLAS threads must be an integer >= 1, got {n!r}")
     return threadpool_limits(limits=n, user_api="blas")
 

@@ -176,6 +176,6 @@ def test_limit_blas_threads_sets_and_restores_numpy_blas() -> None:
     finally:
         limiter.restore_original_limits()
     assert counts() == before
-    for bad in (0, -1, 1.5):
+    for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="BLAS threads"):
             limit_blas_threads(bad)  # type: ignore[arg-type]
