@@ -49,7 +49,8 @@ def test_networks_have_the_papers_shapes() -> None:
         (400, 4), (400,), (300, 400), (300,), (1, 300), (1,)]
     assert tuple(critic.a1.weight.shape) == (300, 1)
     assert tuple(critic.o2.weight.shape) == (300, 400)
-    out = actor(torch.full((3, 4), 100.0))
+    with torch.no_grad():
+        out = actor(torch.full((3, 4), 100.0))
     assert float(out.abs().max()) <= 0.5 + 1e-6
     assert tuple(critic(torch.zeros(3, 7), torch.zeros(3, 1)).shape) == (3, 1)
 

@@ -139,6 +139,10 @@ def test_action_lag_is_first_order() -> None:
     assert float(env._u_lag[0]) == pytest.approx(1.0 - math.exp(-40 * dt / 0.5), rel=1e-12)
 
 
+# the action space is the task's own units (30 N m, the paper's limit) and the rates are
+# unbounded: check_env's advice for other libraries' defaults, not a fault of the environment
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space:UserWarning")
+@pytest.mark.filterwarnings("ignore:.*(minimum|maximum) value is -?infinity:UserWarning")
 def test_gymnasium_wrappers_pass_check_env() -> None:
     for env in (PendulumSwingUp(), SlungLoadFirstSwing()):
         check_env(env, skip_render_check=True)
