@@ -42,6 +42,7 @@ from companion.estimator import PoliciesCable
 from companion.homogenized import PhysicalParams, PolicyLoadError, PolicyRunner, load_artifact
 from companion.supervisor import Phase
 from policies.artifacts import SCHEMA_VERSION, PolicyManifest, save_artifact
+from policies.runtime import limit_blas_threads
 
 
 def random_artifact(root: Path) -> Path:
@@ -213,6 +214,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=10_000)
     args = ap.parse_args()
+    limit_blas_threads(1)  # as `companion run` does
     with tempfile.TemporaryDirectory() as tmp:
         inproc = asyncio.run(measure(args.frames, Path(tmp) / "a", separate_process=False))
         sep = asyncio.run(measure(args.frames, Path(tmp) / "b", separate_process=True))
