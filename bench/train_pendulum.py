@@ -3,24 +3,23 @@
     .venv/bin/python bench/train_pendulum.py [--seed S] [--max-minutes M] [--only ours|sb3]
         [--ours-args "--n-step 1 ..."]
 
-Both train the nominal normalized pendulum (:class:`policies.envs.PendulumSwingUp`,
-the same dynamics, observation ``[cos, sin, rate]`` and reward) with the same
-hyperparameters: the paper's 400-300 networks, Adam 1e-4 (actor) / 1e-3
-(critic), gamma 0.99, Gaussian exploration noise of variance 0.6, batch 256,
-tau 0.005, 12 800 random warm-up transitions, PyTorch's default initialisation. They
-differ where the trainers differ: ours is exactly ``policies train pendulum`` (16 copies
-as one numpy batch, half started within 0.2 rad of hanging and half anywhere, 1x-4x the
-paper's noise, 0.125 updates per transition, 3-step TD targets, rewards scaled by 0.1
-inside the critic); SB3 steps one environment (started hanging, as the task defines it)
-and makes one update per transition (its default, train_freq=1, gradient_steps=1), and
-its critic concatenates observation and action (SB3's architecture) instead of the
-paper's two branches. Both are checked by the same success evaluation (swing up and hold from
-hanging down at 30 and 50 N m, plus two perturbed starts) every 3 200 transitions (ours,
-half an episode of its 16 copies) / 4 000 transitions (SB3); the clock stops at the
-first success. The two run at the same time in two processes (one torch thread each), so
-that they share the machine's load alike. A trainer that does not succeed within
-``--max-minutes`` is reported with ``success: false``. This can take long: it is a
-command, not a test.
+Both train the nominal normalized pendulum (:class:`policies.envs.PendulumSwingUp`, the
+same dynamics, observation ``[cos, sin, rate]`` and reward) with the same hyperparameters:
+the paper's 400-300 networks, Adam 1e-4 (actor) / 1e-3 (critic), gamma 0.99, Gaussian
+exploration noise of variance 0.6, batch 256, tau 0.005, 12 800 random warm-up
+transitions, PyTorch's default initialisation. They differ where the trainers differ: ours
+is exactly ``policies train pendulum`` (16 copies as one numpy batch, half started within
+0.2 rad of hanging and half anywhere, 1x-4x the paper's noise, 0.125 updates per
+transition, 3-step TD targets, rewards scaled by 0.1 inside the critic); SB3 steps one
+environment (started hanging, as the task defines it) and makes one update per transition
+(its default, train_freq=1, gradient_steps=1), and its critic concatenates observation and
+action (SB3's architecture) instead of the paper's two branches. Both are checked by the
+same success evaluation (swing up and hold from hanging down at 30 and 50 N m, plus two
+perturbed starts) every 3 200 transitions (ours, half an episode of its 16 copies) / 4 000
+transitions (SB3); the clock stops at the first success. The two run at the same time in
+two processes (one torch thread each), so that they share the machine's load alike. A
+trainer that does not succeed within ``--max-minutes`` is reported with ``success:
+false``. This can take long: it is a command, not a test.
 """
 
 from __future__ import annotations
