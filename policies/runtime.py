@@ -64,7 +64,7 @@ class Policy:
         self._z1 = np.zeros_like(self._h1)
         self._w2_col = np.ascontiguousarray(self._w2[:, 0]) if self.n_act == 1 else None
         self._b2_scalar = float(self._b2[0])
-        self._one = np.zeros(1)  # the result's template: a copy is cheaper than np.array([v])
+        self._out_template = np.zeros(1)  # the result's template: a copy is cheaper than np.array([v])
 
     def act(self, obs: ArrayLike) -> NDArray[np.float64]:
         """Action (n_act,) float64, a fresh array, for one observation (n_obs,)."""
@@ -84,7 +84,7 @@ class Policy:
         np.maximum(h1, self._z1, out=h1)
         if self._w2_col is not None:  # one action: a dot product and a scalar tanh
             pre = float(h1.dot(self._w2_col)) + self._b2_scalar
-            out: NDArray[np.float64] = self._one.copy()
+            out: NDArray[np.float64] = self._out_template.copy()
             out[0] = math.tanh(pre) * self._limit_f
             return out
         y = self._y

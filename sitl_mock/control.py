@@ -255,7 +255,7 @@ class CascadedController:
         else:
             body_z = (0.0, 0.0, 1.0)
         self._last_thrust_nd = thrust_nd
-        return AttitudeCommand.from_tuple(q_from_body_z_yaw(body_z, yaw), thrust_nd)
+        return AttitudeCommand(q_from_body_z_yaw(body_z, yaw), thrust_nd)  # a float tuple: no numpy conversion
 
     # ------------------------------------------------------------------ helpers
 

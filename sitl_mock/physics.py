@@ -113,11 +113,6 @@ class AttitudeCommand(_AttitudeCommandFields):
         return super().__new__(cls, q, thrust)
 
     @staticmethod
-    def from_tuple(q_wxyz: Quat, thrust_nd: float) -> AttitudeCommand:
-        """From a ``(w, x, y, z)`` float tuple (the fast path the controller takes)."""
-        return AttitudeCommand(q_wxyz, thrust_nd)
-
-    @staticmethod
     def level(thrust_nd: float = 0.0, yaw_rad: float = 0.0) -> AttitudeCommand:
         """Level attitude at heading ``yaw_rad`` with the given thrust."""
         return AttitudeCommand(q_from_euler(0.0, 0.0, yaw_rad), thrust_nd)
