@@ -19,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sitl_mock.control import CascadedController, Setpoint
+from sitl_mock.native import loaded_modes
 from sitl_mock.physics import AttitudeCommand, SlungLoadPhysics, hover_state
 from sitl_mock.vehicle_config import DEFAULT_VEHICLE_FILE, VehicleConfig
 
@@ -79,6 +80,7 @@ def main() -> None:
                 "control_physics_cpu_rtf": round(n * dt_s / loop_cpu, 1),
                 "load_average_1min": round(os.getloadavg()[0], 2),
                 "python": platform.python_version(),
+                "sitl_mock_modules": loaded_modes(),  # compiled (mypyc) or python
                 "note": "best of 3 runs; wall-clock numbers vary with the machine's load, CPU time much less",
             }
         )

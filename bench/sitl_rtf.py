@@ -43,6 +43,7 @@ from sitl_mock.control import CascadedController, Setpoint
 from sitl_mock.events import EventKind
 from sitl_mock.mavlink_io import MavlinkConfig
 from sitl_mock.mocap_link import MocapLinkConfig
+from sitl_mock.native import loaded_modes
 from sitl_mock.physics import AttitudeCommand, SlungLoadPhysics, hover_state
 from sitl_mock.vehicle import MockVehicle, VehicleOptions
 from sitl_mock.vehicle_config import VehicleConfig
@@ -285,7 +286,8 @@ def main() -> None:
     args = ap.parse_args()
     mission = asyncio.run(companion_mission(args.cable, args.seed, args.profile))
     if args.companion_only:
-        print(json.dumps({"bench": "sitl_rtf", "companion": mission, "cpus": os.cpu_count(),
+        print(json.dumps({"bench": "sitl_rtf", "companion": mission, "sitl_mock_modules": loaded_modes(),
+                          "cpus": os.cpu_count(),
                           "load_average_1min": round(os.getloadavg()[0], 2)}))
         return
     cfg = VehicleConfig.default()
@@ -318,6 +320,7 @@ def main() -> None:
         "lockstep_altitude_m": round(loop["altitude_m"], 3),
         "companion_mission": mission,
         "companion_target": 20.0,
+        "sitl_mock_modules": loaded_modes(),  # compiled (mypyc) or python
         "cpus": os.cpu_count(),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }))

@@ -25,5 +25,11 @@ Map of the package:
   :mod:`~sitl_mock.mocap_link`;
 * the other end of the link: :mod:`~sitl_mock.mavlink_client`,
   :mod:`~sitl_mock.peer` (a minimal lockstep companion),
-  :mod:`~sitl_mock.conformance`.
+  :mod:`~sitl_mock.conformance`;
+* speed: :mod:`~sitl_mock.native` (the per-frame modules compiled by mypyc at
+  install, and the guard that runs them from source when a build is stale).
 """
+
+from sitl_mock.native import install_guard as _install_guard
+
+_install_guard()

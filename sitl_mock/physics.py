@@ -56,6 +56,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
+from mypy_extensions import mypyc_attr
 from numpy.typing import NDArray
 
 from sitl_mock.geometry import (
@@ -90,6 +91,7 @@ class _AttitudeCommandFields(NamedTuple):
     thrust_nd: float
 
 
+@mypyc_attr(native_class=False)  # a tuple subclass: a Python class under mypyc too
 class AttitudeCommand(_AttitudeCommandFields):
     """Attitude setpoint: ``q_wxyz`` body FRD -> NED (normalized on creation), thrust 0..1.
 
@@ -110,7 +112,7 @@ class AttitudeCommand(_AttitudeCommandFields):
         thrust = float(thrust_nd)
         if not math.isfinite(thrust):
             raise ValueError(f"thrust_nd must be finite, got {thrust_nd!r}")
-        return super().__new__(cls, q, thrust)
+        return _AttitudeCommandFields.__new__(cls, q, thrust)  # mypyc has no super().__new__ here
 
     @staticmethod
     def level(thrust_nd: float = 0.0, yaw_rad: float = 0.0) -> AttitudeCommand:
