@@ -20,11 +20,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # the mock's per-frame modules compiled by mypyc (setup.py; `pip install .` compiles them too):
-# rebuilt when a module of the mock changed since, which sitl_mock would otherwise run from source
+# rebuilt when one of them changed since, which sitl_mock would otherwise run from source
 NATIVE := sitl_mock/_native.json
+NATIVE_SRC := $(sort $(shell grep -o 'sitl_mock/[a-z_]*\.py' setup.py))
 native: $(NATIVE)
 
-$(NATIVE): setup.py $(wildcard sitl_mock/*.py) | $(STAMP)
+$(NATIVE): setup.py $(NATIVE_SRC) | $(STAMP)
 	$(BIN)/python setup.py --quiet build_ext --inplace
 
 # the main job: the paper's 25-trial first-swing campaign against lockstep mock vehicles

@@ -31,7 +31,8 @@ from setuptools.command.build_ext import build_ext
 ROOT = Path(__file__).resolve().parent
 
 #: The modules the vehicle runs every mocap frame (physics, control, quaternions,
-#: the NatNet emitter), compiled together: they call one another natively.
+#: the NatNet emitter), compiled together: they call one another natively. (The Makefile's
+#: native rule takes its prerequisites from the ``sitl_mock/*.py`` paths in this file.)
 NATIVE_MODULES = ("sitl_mock/geometry.py", "sitl_mock/physics.py", "sitl_mock/control.py", "sitl_mock/natnet.py")
 #: The group's shared library, inside the package (``sitl_mock/_native__mypyc...so``).
 GROUP = "sitl_mock._native"

@@ -261,22 +261,26 @@ def encode_model_def(bodies: Sequence[RigidBodyDescription], version: Version = 
 # --------------------------------------------------------------------------- frame source
 
 
-def _load_pose(state: PhysicsState) -> Pose:
-    """The load as a rigid body: body z along the cable (drone -> load), the drone's heading."""
+_RawPoses = tuple[Vec3, Quat, Vec3, Quat]
+"""Drone position and quaternion, load position and quaternion (NED, wxyz): a frame's input."""
+
+
+def _raw_poses(state: PhysicsState) -> _RawPoses:
+    """The drone's pose, and the load as a rigid body: body z along the cable (drone -> load), the drone's heading."""
     pdx, pdy, pdz = state.drone_pos_ned_m.tolist()
     plx, ply, plz = state.load_pos_ned_m.tolist()
     qw, qx, qy, qz = state.drone_q_wxyz.tolist()
+    q = (qw, qx, qy, qz)
     dx, dy, dz = plx - pdx, ply - pdy, plz - pdz
     r = math.sqrt(dx * dx + dy * dy + dz * dz)
     bz = (dx / r, dy / r, dz / r) if r > 1e-6 else (0.0, 0.0, 1.0)
-    return Pose((plx, ply, plz), q_from_body_z_yaw(bz, q_yaw((qw, qx, qy, qz))))
+    return (pdx, pdy, pdz), q, (plx, ply, plz), q_from_body_z_yaw(bz, q_yaw(q))
 
 
 def poses_from_state(state: PhysicsState) -> tuple[Pose, Pose]:
     """Drone and load poses of a physics snapshot."""
-    px, py, pz = state.drone_pos_ned_m.tolist()
-    qw, qx, qy, qz = state.drone_q_wxyz.tolist()
-    return Pose((px, py, pz), (qw, qx, qy, qz)), _load_pose(state)
+    pd, qd, pl, ql = _raw_poses(state)
+    return Pose(pd, qd), Pose(pl, ql)
 
 
 @dataclass(slots=True)
@@ -317,8 +321,8 @@ class FrameSource:
                 tuple(load_marker_offsets_frd_m),
             ),
         )
-        self._history: deque[tuple[float, tuple[Pose, Pose]]] = deque()
-        self._last: tuple[Pose, Pose] | None = None
+        self._history: deque[tuple[float, _RawPoses]] = deque()
+        self._last: _RawPoses | None = None
         self._layouts: dict[tuple[Version, bool, bool, bool], _FrameLayout] = {}
         self._body_ids = tuple(b.desc.body_id for b in self._bodies)
 
@@ -329,7 +333,7 @@ class FrameSource:
 
     def frame(self, frame_number: int, timestamp_s: float, drone: Pose, load: Pose) -> MocapFrame | None:
         """The frame emitted at ``timestamp_s`` (poses sampled ``latency_s`` earlier), or None if lost."""
-        sample = self._sample(timestamp_s, drone, load)
+        sample = self._sample(timestamp_s, (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz))
         if sample is None:
             return None
         sampled_t, seen = sample
@@ -369,7 +373,14 @@ class FrameSource:
         layout (which bodies are valid, how many markers) picks a precompiled
         :class:`struct.Struct` (cached) and one ``pack`` writes the packet.
         """
-        sample = self._sample(timestamp_s, drone, load)
+        return self._packet(frame_number, timestamp_s, (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz), version)
+
+    def packet_from_state(self, frame_number: int, timestamp_s: float, state: PhysicsState, version: Version = (4, 1)) -> bytes | None:
+        """:meth:`packet` for the poses of a physics snapshot (``poses_from_state``), built without Pose objects."""
+        return self._packet(frame_number, timestamp_s, _raw_poses(state), version)
+
+    def _packet(self, frame_number: int, timestamp_s: float, poses: _RawPoses, version: Version) -> bytes | None:
+        sample = self._sample(timestamp_s, poses)
         if sample is None:
             return None
         sampled_t, seen = sample
@@ -379,7 +390,7 @@ class FrameSource:
         layout = self._layouts.get(key)
         if layout is None:
             layout = self._layouts[key] = _FrameLayout.build(self._bodies, key, version)
-        args: list[int | float | bytes] = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 2**31]
+        args: list[int | float | bytes] = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 0x80000000]
         args += layout.marker_sets_head
         for (valid, _pos, _q, pts), head in zip(seen, layout.marker_set_heads, strict=True):
             args += head
@@ -403,14 +414,12 @@ class FrameSource:
         args += (*layout.trailer_head, 0, 0, sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s))
         if layout.v41:
             secs = int(sampled_t)
-            args += (secs & 0xFFFFFFFF, int((sampled_t - secs) * 2**32) & 0xFFFFFFFF, 0, 0)
+            args += (secs & 0xFFFFFFFF, int((sampled_t - secs) * 4294967296.0) & 0xFFFFFFFF, 0, 0)  # 2**32
         else:
             args += (0, 0)
         return layout.struct.pack(*args)
 
-    def _sample(
-        self, timestamp_s: float, drone: Pose, load: Pose
-    ) -> tuple[float, tuple[_Seen, _Seen]] | None:
+    def _sample(self, timestamp_s: float, poses: _RawPoses) -> tuple[float, tuple[_Seen, _Seen]] | None:
         """Latency, noise, freezing, lost frames and dropouts for one frame (the rng draws).
 
         Returns the sample instant and, per body (drone, load), whether it is
@@ -420,7 +429,7 @@ class FrameSource:
         c = self.cfg
         self.stats.frames_built += 1
         history = self._history
-        history.append((timestamp_s, (drone, load)))
+        history.append((timestamp_s, poses))
         t_sample = timestamp_s - c.latency_s
         while len(history) > 1 and history[1][0] <= t_sample + 1e-9:
             history.popleft()
@@ -431,25 +440,28 @@ class FrameSource:
             if c.noise_pos_m == 0.0 and c.noise_att_rad == 0.0:
                 noisy = sampled
             else:
-                # one draw of 12 normals is the same stream as two draws of 6 (drone, then load)
+                # one draw of 12 normals is the same stream as two draws of 6 (drone, then load);
+                # the draws stay per frame: the campaigns' results depend on this stream
                 n = self._rng.standard_normal(12).tolist()
-                noisy = (self._noisy(sampled[0], n, 0), self._noisy(sampled[1], n, 6))
+                dp, dq = self._noisy(sampled[0], sampled[1], n, 0)
+                lp, lq = self._noisy(sampled[2], sampled[3], n, 6)
+                noisy = (dp, dq, lp, lq)
             self._last = noisy
         u0, u1, u2 = self._rng.random(3).tolist()
         if u0 < c.lost_frame_probability:
             self.stats.frames_lost += 1
             return None
         seen: list[_Seen] = []
-        for body, pose, u in ((self._bodies[0], noisy[0], u1), (self._bodies[1], noisy[1], u2)):
-            if timestamp_s >= body.dropout_until_s and u < c.dropout_probability:
+        for body, pos, q, ub in ((self._bodies[0], noisy[0], noisy[1], u1), (self._bodies[1], noisy[2], noisy[3], u2)):
+            if timestamp_s >= body.dropout_until_s and ub < c.dropout_probability:
                 body.dropout_until_s = timestamp_s + c.dropout_duration_s
                 self.stats.dropouts_started += 1
             if timestamp_s < body.dropout_until_s:
                 seen.append(_UNSEEN)
                 continue
             # marker = pos + R(q) offset (q_rotate's arithmetic), then NED -> Y-up axes
-            px, py, pz = pose.pos_ned_m
-            w, x, y, z = pose.q_wxyz
+            px, py, pz = pos
+            w, x, y, z = q
             pts: list[Vec3] = []
             for vx, vy, vz in body.offsets_frd:
                 tx = 2.0 * (y * vz - z * vy)
@@ -463,20 +475,19 @@ class FrameSource:
             seen.append((True, (px, -pz, py), (x, -z, y, w), tuple(pts)))
         return sampled_t, (seen[0], seen[1])
 
-    def _noisy(self, pose: Pose, n: list[float], i: int) -> Pose:
-        """``pose`` perturbed by the standard normals ``n[i:i + 6]`` (position, then a small rotation)."""
+    def _noisy(self, p: Vec3, q: Quat, n: list[float], i: int) -> tuple[Vec3, Quat]:
+        """The pose ``(p, q)`` perturbed by the standard normals ``n[i:i + 6]`` (position, then a small rotation)."""
         c = self.cfg
-        p = pose.pos_ned_m
         sp = c.noise_pos_m
         pos = (p[0] + sp * n[i], p[1] + sp * n[i + 1], p[2] + sp * n[i + 2])
         sa = c.noise_att_rad
         a0, a1, a2 = sa * n[i + 3], sa * n[i + 4], sa * n[i + 5]
-        angle = math.sqrt(a0**2 + a1**2 + a2**2)
+        angle = math.sqrt(a0**2 + a1**2 + a2**2)  # pow, not a0 * a0: the same bits as ever (pow may round differently)
         if angle < 1e-15:
-            return Pose(pos, pose.q_wxyz)
+            return pos, q
         s = math.sin(0.5 * angle) / angle
         dq = (math.cos(0.5 * angle), a0 * s, a1 * s, a2 * s)
-        return Pose(pos, q_normalize(q_mul(pose.q_wxyz, dq)))
+        return pos, q_normalize(q_mul(q, dq))
 
 
 _Seen = tuple[bool, Vec3, tuple[float, float, float, float], tuple[Vec3, ...]]
@@ -641,12 +652,11 @@ class NatNetServer:
     ) -> bool:
         """Emit one frame (poses in NED, or a whole :class:`PhysicsState`); False if not sent."""
         if isinstance(drone_pose, PhysicsState):
-            drone, load = poses_from_state(drone_pose)
+            packet = self.source.packet_from_state(frame_number, timestamp_s, drone_pose, self.version)
         else:
             if load_pose is None:
                 raise ValueError("send_frame needs the load pose with an explicit drone pose")
-            drone, load = drone_pose, load_pose
-        packet = self.source.packet(frame_number, timestamp_s, drone, load, self.version)
+            packet = self.source.packet(frame_number, timestamp_s, drone_pose, load_pose, self.version)
         if packet is None:
             return False
         self._last_frame = packet

@@ -13,8 +13,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sitl_mock.geometry import q_normalize
-from sitl_mock.natnet import SUPPORTED_VERSIONS, FrameSource, Pose, encode_frame
+from sitl_mock.geometry import q_from_euler, q_normalize
+from sitl_mock.natnet import SUPPORTED_VERSIONS, FrameSource, Pose, encode_frame, poses_from_state
+from sitl_mock.physics import AttitudeCommand, SlungLoadPhysics, hover_state
 from sitl_mock.vehicle_config import MocapConfig, VehicleConfig
 
 _CFG = VehicleConfig.default()
@@ -62,3 +63,20 @@ def test_packet_is_the_encoded_frame(version: tuple[int, int], variant: int) -> 
     assert sent > 200
     if mocap.dropout_probability > 0.0:
         assert packed.stats.dropouts_started > 0 and packed.stats.frames_lost > 0
+
+
+@pytest.mark.parametrize("variant", range(len(_variants())))
+def test_packet_from_state_is_the_packet_of_its_poses(variant: int) -> None:
+    """The server's path (a physics snapshot, no Pose objects) gives the bytes and draws of the Pose path."""
+    mocap = _variants()[variant]
+    offsets = _CFG.load.marker_offsets_frd_m
+    by_pose = FrameSource(mocap, offsets, np.random.default_rng(3))
+    by_state = FrameSource(mocap, offsets, np.random.default_rng(3))
+    physics = SlungLoadPhysics(_CFG, np.random.default_rng(0), hover_state(_CFG, (0.0, 0.0, -1.0)))
+    tilt = AttitudeCommand(q_from_euler(0.15, -0.1, 0.3), 0.6)
+    for k in range(300):
+        state = physics.step(0.004, tilt if k < 100 else AttitudeCommand.level(0.55))
+        drone, load = poses_from_state(state)
+        t_s = 50.0 + k * 0.004
+        assert by_state.packet_from_state(k, t_s, state) == by_pose.packet(k, t_s, drone, load), f"frame {k}"
+    assert by_state.stats == by_pose.stats
