@@ -35,7 +35,7 @@ import struct
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from itertools import chain
+from typing import Final
 
 import numpy as np
 
@@ -45,25 +45,25 @@ from sitl_mock.vehicle_config import MocapConfig, VehicleConfig
 
 log = logging.getLogger(__name__)
 
-NAT_CONNECT = 0
-NAT_SERVERINFO = 1
-NAT_REQUEST = 2
-NAT_RESPONSE = 3
-NAT_REQUEST_MODELDEF = 4
-NAT_MODELDEF = 5
-NAT_REQUEST_FRAMEOFDATA = 6
-NAT_FRAMEOFDATA = 7
-NAT_MESSAGESTRING = 8
-NAT_DISCONNECT = 9
-NAT_KEEPALIVE = 10
-NAT_UNRECOGNIZED_REQUEST = 100
+NAT_CONNECT: Final = 0
+NAT_SERVERINFO: Final = 1
+NAT_REQUEST: Final = 2
+NAT_RESPONSE: Final = 3
+NAT_REQUEST_MODELDEF: Final = 4
+NAT_MODELDEF: Final = 5
+NAT_REQUEST_FRAMEOFDATA: Final = 6
+NAT_FRAMEOFDATA: Final = 7
+NAT_MESSAGESTRING: Final = 8
+NAT_DISCONNECT: Final = 9
+NAT_KEEPALIVE: Final = 10
+NAT_UNRECOGNIZED_REQUEST: Final = 100
 
-CLOCK_FREQUENCY_HZ = 10_000_000
+CLOCK_FREQUENCY_HZ: Final = 10_000_000
 """The high-resolution clock of the timing fields: 100 ns ticks."""
 APP_VERSION = (3, 1, 0, 0)
 SUPPORTED_VERSIONS = ((3, 0), (3, 1), (4, 0), (4, 1))
-MARKER_SIZE_M = 0.014
-MAX_PAYLOAD_BYTES = 65535
+MARKER_SIZE_M: Final = 0.014
+MAX_PAYLOAD_BYTES: Final = 65535
 
 Version = tuple[int, int]
 
@@ -267,10 +267,12 @@ _RawPoses = tuple[Vec3, Quat, Vec3, Quat]
 
 def _raw_poses(state: PhysicsState) -> _RawPoses:
     """The drone's pose, and the load as a rigid body: body z along the cable (drone -> load), the drone's heading."""
-    pdx, pdy, pdz = state.drone_pos_ned_m.tolist()
-    plx, ply, plz = state.load_pos_ned_m.tolist()
-    qw, qx, qy, qz = state.drone_q_wxyz.tolist()
-    q = (qw, qx, qy, qz)
+    d: list[float] = state.drone_pos_ned_m.tolist()
+    lo: list[float] = state.load_pos_ned_m.tolist()
+    qd: list[float] = state.drone_q_wxyz.tolist()
+    pdx, pdy, pdz = d[0], d[1], d[2]  # floats, not Any: native arithmetic under mypyc
+    plx, ply, plz = lo[0], lo[1], lo[2]
+    q = (qd[0], qd[1], qd[2], qd[3])
     dx, dy, dz = plx - pdx, ply - pdy, plz - pdz
     r = math.sqrt(dx * dx + dy * dy + dz * dz)
     bz = (dx / r, dy / r, dz / r) if r > 1e-6 else (0.0, 0.0, 1.0)
@@ -323,6 +325,9 @@ class FrameSource:
         )
         self._history: deque[tuple[float, _RawPoses]] = deque()
         self._last: _RawPoses | None = None
+        # the per-frame draws fill these (standard_normal(12) and random(3), the same numbers)
+        self._normals12 = np.empty(12)
+        self._uniforms3 = np.empty(3)
         self._layouts: dict[tuple[Version, bool, bool, bool], _FrameLayout] = {}
         self._body_ids = tuple(b.desc.body_id for b in self._bodies)
 
@@ -390,33 +395,48 @@ class FrameSource:
         layout = self._layouts.get(key)
         if layout is None:
             layout = self._layouts[key] = _FrameLayout.build(self._bodies, key, version)
+        # the struct's fields in order; list.extend and append of whole tuples (no starred
+        # tuple displays, no += of a tuple: each cost a generic iteration under mypyc)
         args: list[int | float | bytes] = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 0x80000000]
-        args += layout.marker_sets_head
-        for (valid, _pos, _q, pts), head in zip(seen, layout.marker_set_heads, strict=True):
-            args += head
+        args.extend(layout.marker_sets_head)
+        heads = layout.marker_set_heads
+        for j in range(2):  # drone, load (index loops: a zip is a generic call under mypyc)
+            valid, _pos, _q, pts = seen[j]
+            args.extend(heads[j])
             if valid:
-                args += chain.from_iterable(pts)
-        args += layout.rigid_bodies_head
+                for p in pts:
+                    args.extend(p)
+        args.extend(layout.rigid_bodies_head)
         noise = c.noise_pos_m
         body_ids = self._body_ids
-        for body_id, (valid, pos, q_xyzw, _pts) in zip(body_ids, seen, strict=True):
+        for j in range(2):
+            body_id = body_ids[j]
+            valid, pos, q_xyzw, _pts = seen[j]
             if valid:
-                args += (body_id, *pos, *q_xyzw, noise, 1)
+                args.append(body_id)
+                args.extend(pos)
+                args.extend(q_xyzw)
+                args.append(noise)
+                args.append(1)
             elif not omit:
-                args += (body_id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0)
-        args += layout.labeled_markers_head
-        for body_id, (valid, _pos, _q, pts) in zip(body_ids, seen, strict=True):
+                args.extend((body_id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0))
+        args.extend(layout.labeled_markers_head)
+        for j in range(2):
+            valid, _pos, _q, pts = seen[j]
             if valid:
-                base_id = body_id << 16
-                for i, (x, y, z) in enumerate(pts, 1):
-                    args += (base_id | i, x, y, z, MARKER_SIZE_M, _MARKER_PARAMS, noise)
+                base_id = body_ids[j] << 16
+                for i in range(len(pts)):  # member ids from 1
+                    args.append(base_id | (i + 1))
+                    args.extend(pts[i])
+                    args.extend((MARKER_SIZE_M, _MARKER_PARAMS, noise))
         mid_ticks = _ticks(sampled_t)
-        args += (*layout.trailer_head, 0, 0, sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s))
+        args.extend(layout.trailer_head)
+        args.extend((0, 0, sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s)))
         if layout.v41:
             secs = int(sampled_t)
-            args += (secs & 0xFFFFFFFF, int((sampled_t - secs) * 4294967296.0) & 0xFFFFFFFF, 0, 0)  # 2**32
+            args.extend((secs & 0xFFFFFFFF, int((sampled_t - secs) * 4294967296.0) & 0xFFFFFFFF, 0, 0))  # 2**32
         else:
-            args += (0, 0)
+            args.extend((0, 0))
         return layout.struct.pack(*args)
 
     def _sample(self, timestamp_s: float, poses: _RawPoses) -> tuple[float, tuple[_Seen, _Seen]] | None:
@@ -442,12 +462,14 @@ class FrameSource:
             else:
                 # one draw of 12 normals is the same stream as two draws of 6 (drone, then load);
                 # the draws stay per frame: the campaigns' results depend on this stream
-                n = self._rng.standard_normal(12).tolist()
+                self._rng.standard_normal(out=self._normals12)
+                n = self._normals12.tolist()
                 dp, dq = self._noisy(sampled[0], sampled[1], n, 0)
                 lp, lq = self._noisy(sampled[2], sampled[3], n, 6)
                 noisy = (dp, dq, lp, lq)
             self._last = noisy
-        u0, u1, u2 = self._rng.random(3).tolist()
+        self._rng.random(out=self._uniforms3)
+        u0, u1, u2 = self._uniforms3.tolist()
         if u0 < c.lost_frame_probability:
             self.stats.frames_lost += 1
             return None
@@ -493,7 +515,7 @@ class FrameSource:
 _Seen = tuple[bool, Vec3, tuple[float, float, float, float], tuple[Vec3, ...]]
 """One body in one frame: tracked, position and quaternion (x, y, z, w) in OptiTrack axes, markers."""
 _UNSEEN: _Seen = (False, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), ())
-_MARKER_PARAMS = 0x08
+_MARKER_PARAMS: Final = 0x08
 
 
 @dataclass(frozen=True, slots=True)

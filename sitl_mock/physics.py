@@ -53,7 +53,7 @@ import math
 import struct
 from collections import deque
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import numpy as np
 from mypy_extensions import mypyc_attr
@@ -75,14 +75,14 @@ from sitl_mock.vehicle_config import VehicleConfig
 
 Array = NDArray[np.float64]
 
-_R_TOL_M = 1e-6
+_R_TOL_M: Final = 1e-6
 """Distance below the cable length still counted as at full length."""
-_VR_TOL_M_S = 1e-3
+_VR_TOL_M_S: Final = 1e-3
 """Inward radial speed above which a load at full length is leaving it (slack)."""
-_GROUND_TOL_M = 1e-9
+_GROUND_TOL_M: Final = 1e-9
 _PACK_STATE = struct.Struct("=25d").pack
 """The 25 floats of a state snapshot as native doubles (numpy reads them without copying)."""
-_TENSION_TOL = 1e-9
+_TENSION_TOL: Final = 1e-9
 """Tension below this fraction of the load's weight counts as none (round-off in free fall)."""
 
 
