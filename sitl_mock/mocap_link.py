@@ -47,6 +47,7 @@ class MocapOutput:
         self._server: NatNetServer | None = None
         self.frames_sent = 0
         self.frames_withheld = 0
+        self._record_pending = False
 
     async def open(self) -> None:
         """Start the NatNet server (if enabled)."""
@@ -102,3 +103,34 @@ class MocapOutput:
             self.frames_sent += 1
             return True
         return False
+
+    @property
+    def can_emit_ahead(self) -> bool:
+        """True when the next frame may go out before its physics step (``FrameSource.can_send_ahead``)."""
+        return self._server is not None and self._server.source.can_send_ahead
+
+    def emit_ahead(self, frame: int, t_s: float) -> bool:
+        """:meth:`emit` of frame ``frame`` before its state exists; :meth:`record` that state next.
+
+        The same frames, faults and counters as ``emit(frame, t_s, state)``: the
+        frame shows only earlier poses (a positive latency), and the state is
+        recorded unless the frame was withheld, as :meth:`emit` would have.
+        """
+        self._record_pending = False
+        if self._server is None:
+            return False
+        if self.is_dropped or self.schedule_dropped:
+            self.frames_withheld += 1
+            return False
+        self._server.frozen = self.is_frozen or self.schedule_frozen
+        self._record_pending = True
+        if self._server.send_frame_ahead(frame, t_s):
+            self.frames_sent += 1
+            return True
+        return False
+
+    def record(self, t_s: float, state: PhysicsState) -> None:
+        """The state of the frame :meth:`emit_ahead` handled (nothing if it was withheld)."""
+        if self._record_pending and self._server is not None:
+            self._server.record_state(t_s, state)
+        self._record_pending = False

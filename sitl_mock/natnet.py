@@ -338,7 +338,8 @@ class FrameSource:
 
     def frame(self, frame_number: int, timestamp_s: float, drone: Pose, load: Pose) -> MocapFrame | None:
         """The frame emitted at ``timestamp_s`` (poses sampled ``latency_s`` earlier), or None if lost."""
-        sample = self._sample(timestamp_s, (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz))
+        self._history.append((timestamp_s, (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz)))
+        sample = self._sample(timestamp_s)
         if sample is None:
             return None
         sampled_t, seen = sample
@@ -384,8 +385,38 @@ class FrameSource:
         """:meth:`packet` for the poses of a physics snapshot (``poses_from_state``), built without Pose objects."""
         return self._packet(frame_number, timestamp_s, _raw_poses(state), version)
 
+    @property
+    def can_send_ahead(self) -> bool:
+        """True when the next frame shows only poses already recorded, whatever the current one is.
+
+        With a positive latency a frame samples the newest pose at least
+        ``latency_s`` old, and the poses are recorded at frame instants only, so
+        the frame at ``t`` never shows the pose of ``t`` itself: it can be sent
+        (:meth:`packet_ahead`) before that pose exists, then the pose recorded
+        (:meth:`record_state`). The first frame (nothing recorded yet) cannot.
+        """
+        return self.cfg.latency_s > 1e-9 and bool(self._history)
+
+    def packet_ahead(self, frame_number: int, timestamp_s: float, version: Version = (4, 1)) -> bytes | None:
+        """:meth:`packet_from_state` for ``timestamp_s`` before its state exists (see :attr:`can_send_ahead`).
+
+        Followed by ``record_state(timestamp_s, state)``, the same bytes, draws and
+        history as ``packet_from_state(frame_number, timestamp_s, state, version)``.
+        """
+        if not self.can_send_ahead:
+            raise RuntimeError("a frame can be sent ahead only with a positive latency and a recorded pose")
+        return self._packet_recorded(frame_number, timestamp_s, version)
+
+    def record_state(self, timestamp_s: float, state: PhysicsState) -> None:
+        """Record the poses of the frame at ``timestamp_s`` that :meth:`packet_ahead` sent."""
+        self._history.append((timestamp_s, _raw_poses(state)))
+
     def _packet(self, frame_number: int, timestamp_s: float, poses: _RawPoses, version: Version) -> bytes | None:
-        sample = self._sample(timestamp_s, poses)
+        self._history.append((timestamp_s, poses))
+        return self._packet_recorded(frame_number, timestamp_s, version)
+
+    def _packet_recorded(self, frame_number: int, timestamp_s: float, version: Version) -> bytes | None:
+        sample = self._sample(timestamp_s)
         if sample is None:
             return None
         sampled_t, seen = sample
@@ -439,17 +470,16 @@ class FrameSource:
             args.extend((0, 0))
         return layout.struct.pack(*args)
 
-    def _sample(self, timestamp_s: float, poses: _RawPoses) -> tuple[float, tuple[_Seen, _Seen]] | None:
+    def _sample(self, timestamp_s: float) -> tuple[float, tuple[_Seen, _Seen]] | None:
         """Latency, noise, freezing, lost frames and dropouts for one frame (the rng draws).
 
-        Returns the sample instant and, per body (drone, load), whether it is
+        The frame's own poses, if any, are already in the history. Returns the sample instant and, per body (drone, load), whether it is
         tracked, its position and quaternion in OptiTrack axes and its markers;
         None for a lost frame.
         """
         c = self.cfg
         self.stats.frames_built += 1
         history = self._history
-        history.append((timestamp_s, poses))
         t_sample = timestamp_s - c.latency_s
         while len(history) > 1 and history[1][0] <= t_sample + 1e-9:
             history.popleft()
@@ -679,6 +709,18 @@ class NatNetServer:
             if load_pose is None:
                 raise ValueError("send_frame needs the load pose with an explicit drone pose")
             packet = self.source.packet(frame_number, timestamp_s, drone_pose, load_pose, self.version)
+        return self._send(frame_number, packet)
+
+    def send_frame_ahead(self, frame_number: int, timestamp_s: float) -> bool:
+        """Emit the frame at ``timestamp_s`` before its state exists (``FrameSource.packet_ahead``);
+        record that state with :meth:`record_state` once it does. False if not sent."""
+        return self._send(frame_number, self.source.packet_ahead(frame_number, timestamp_s, self.version))
+
+    def record_state(self, timestamp_s: float, state: PhysicsState) -> None:
+        """The state of the frame :meth:`send_frame_ahead` sent at ``timestamp_s``."""
+        self.source.record_state(timestamp_s, state)
+
+    def _send(self, frame_number: int, packet: bytes | None) -> bool:
         if packet is None:
             return False
         self._last_frame = packet

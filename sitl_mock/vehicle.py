@@ -5,7 +5,10 @@ campaign runner starts. One simulation loop advances the vehicle one mocap frame
 at a time: scheduled faults, delayed datagrams, the autopilot's rules and
 demand, the cascaded controller, the physics step, the NatNet frame, the
 telemetry streams, then the clock (real time, lockstep with the companion, or
-stepped by the caller; see :mod:`sitl_mock.clock`). Everything random draws
+stepped by the caller; see :mod:`sitl_mock.clock`). With a positive mocap
+latency the NatNet frame goes out first, before the autopilot: it shows only
+poses of earlier frames, so the bytes are the same, and in lockstep the
+companion computes its answer while the step runs. Everything random draws
 from generators spawned from one seed, so a lockstep run repeats exactly::
 
     options = VehicleOptions.ephemeral(ClockConfig(mode=ClockMode.LOCKSTEP), seed=7)
@@ -331,6 +334,12 @@ class MockVehicle:
         self._apply_schedule(t)
         assert self._endpoint is not None
         self._endpoint.release_delayed()
+        # With a positive mocap latency the frame about to be emitted shows the poses of earlier
+        # frames only: it goes out first, and in lockstep the companion computes its answer while
+        # the step below runs (the same bytes, draws and faults as emitting after the step).
+        ahead = self._mocap.can_emit_ahead
+        if ahead:
+            self._frame_was_sent = self._mocap.emit_ahead(self._frame + 1, (self._frame + 1) * self.dt_s)
         demand: Setpoint | AttitudeCommand = self.autopilot.update(self._state, t, self.dt_s)
         if self.autopilot.is_armed and not self._was_armed:
             self._controller.reset()
@@ -338,7 +347,10 @@ class MockVehicle:
         cmd = self._controller.update(self._state, demand, self.dt_s)
         self._state = self._physics.step(self.dt_s, cmd)
         self._frame += 1
-        self._frame_was_sent = self._mocap.emit(self._frame, self.sim_time_s, self._state)
+        if ahead:
+            self._mocap.record(self.sim_time_s, self._state)
+        else:
+            self._frame_was_sent = self._mocap.emit(self._frame, self.sim_time_s, self._state)
         self.server.send_telemetry(self.sim_time_s)
         for listener in self._frame_listeners:
             listener(self._frame, self._state)

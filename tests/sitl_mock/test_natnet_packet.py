@@ -80,3 +80,33 @@ def test_packet_from_state_is_the_packet_of_its_poses(variant: int) -> None:
         t_s = 50.0 + k * 0.004
         assert by_state.packet_from_state(k, t_s, state) == by_pose.packet(k, t_s, drone, load), f"frame {k}"
     assert by_state.stats == by_pose.stats
+
+
+@pytest.mark.parametrize("variant", range(len(_variants())))
+def test_a_frame_sent_ahead_of_its_state_is_the_same_frame(variant: int) -> None:
+    """packet_ahead, then record_state once the step ran: the bytes, draws and counters of
+    packet_from_state after the step (the vehicle's order with a positive latency)."""
+    mocap = _variants()[variant]
+    offsets = _CFG.load.marker_offsets_frd_m
+    after = FrameSource(mocap, offsets, np.random.default_rng(9))
+    ahead = FrameSource(mocap, offsets, np.random.default_rng(9))
+    physics = SlungLoadPhysics(_CFG, np.random.default_rng(0), hover_state(_CFG, (0.0, 0.0, -1.0)))
+    tilt = AttitudeCommand(q_from_euler(0.1, 0.2, -0.4), 0.62)
+    sent_ahead = 0
+    for k in range(300):
+        t_s = 7.0 + k * 0.004
+        go_ahead = ahead.can_send_ahead
+        early = ahead.packet_ahead(k, t_s) if go_ahead else None
+        state = physics.step(0.004, tilt if k % 50 < 25 else AttitudeCommand.level(0.5))
+        expected = after.packet_from_state(k, t_s, state)
+        if go_ahead:
+            sent_ahead += 1
+            assert early == expected, f"frame {k}"
+            ahead.record_state(t_s, state)
+        else:
+            assert ahead.packet_from_state(k, t_s, state) == expected, f"frame {k}"
+    assert ahead.stats == after.stats
+    if mocap.latency_s > 0.0:
+        assert sent_ahead == 299  # all but the first, which has nothing earlier to show
+    else:
+        assert sent_ahead == 0  # without latency a frame shows its own state: it cannot go first
