@@ -17,7 +17,6 @@ This module is never compiled itself.
 from __future__ import annotations
 
 import hashlib
-import importlib.abc
 import importlib.machinery
 import importlib.util
 import json
@@ -88,8 +87,12 @@ def build_status(package_dir: Path = PACKAGE_DIR) -> BuildStatus:
     return BuildStatus(tuple(hashes), tuple(stale), tuple(compiled))
 
 
-class _FromSource(importlib.abc.MetaPathFinder):
-    """Finds the named modules as their ``.py`` sources, ahead of any compiled extension."""
+class _FromSource:
+    """A meta path finder: the named modules as their ``.py`` sources, ahead of any compiled extension.
+
+    (A plain class with ``find_spec``, which is all ``sys.meta_path`` asks for:
+    ``importlib.abc`` would add 12 ms to every import of ``sitl_mock``.)
+    """
 
     def __init__(self, names: frozenset[str], package_dir: Path) -> None:
         self.names = names

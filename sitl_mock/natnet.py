@@ -379,9 +379,12 @@ class FrameSource:
         layout (which bodies are valid, how many markers) picks a precompiled
         :class:`struct.Struct` (cached) and one ``pack`` writes the packet.
         """
-        return self._packet(frame_number, timestamp_s, (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz), version)
+        poses = (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz)
+        return self._packet(frame_number, timestamp_s, poses, version)
 
-    def packet_from_state(self, frame_number: int, timestamp_s: float, state: PhysicsState, version: Version = (4, 1)) -> bytes | None:
+    def packet_from_state(
+        self, frame_number: int, timestamp_s: float, state: PhysicsState, version: Version = (4, 1)
+    ) -> bytes | None:
         """:meth:`packet` for the poses of a physics snapshot (``poses_from_state``), built without Pose objects."""
         return self._packet(frame_number, timestamp_s, _raw_poses(state), version)
 
@@ -473,9 +476,10 @@ class FrameSource:
     def _sample(self, timestamp_s: float) -> tuple[float, tuple[_Seen, _Seen]] | None:
         """Latency, noise, freezing, lost frames and dropouts for one frame (the rng draws).
 
-        The frame's own poses, if any, are already in the history. Returns the sample instant and, per body (drone, load), whether it is
-        tracked, its position and quaternion in OptiTrack axes and its markers;
-        None for a lost frame.
+        The frame's own poses, if recorded, are already in the history. Returns
+        the sample instant and, per body (drone, load), whether it is tracked,
+        its position and quaternion in OptiTrack axes and its markers; None for
+        a lost frame.
         """
         c = self.cfg
         self.stats.frames_built += 1
