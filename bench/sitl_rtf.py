@@ -15,7 +15,8 @@ involved; on a loaded machine the wall figure mostly measures the other jobs):
   process (:class:`sitl_mock.peer.LockstepPeer`) answering every NatNet frame with
   one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x);
   its CPU figure counts the vehicle's and the client's CPU time over the same frames
-  (the two alternate in lockstep, so their sum bounds the wall time on idle cores).
+  (their sum exceeds the wall time: the vehicle sends each frame before its physics
+  step, so the client answers while the vehicle computes).
 
 Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 20]``.
 """
