@@ -93,16 +93,23 @@ class MocapOutput:
         Nothing goes out under the dropped fault, for a frame the emitter loses,
         or before a client has connected (no data target).
         """
-        if self._server is None:
+        server = self._admit()
+        if server is None:
             return False
-        if self.is_dropped or self.schedule_dropped:
-            self.frames_withheld += 1
-            return False
-        self._server.frozen = self.is_frozen or self.schedule_frozen
-        if self._server.send_frame(frame, t_s, state):
+        if server.send_frame(frame, t_s, state):
             self.frames_sent += 1
             return True
         return False
+
+    def _admit(self) -> NatNetServer | None:
+        """The server to build the next frame, or None: no server, or the frame withheld (dropped)."""
+        if self._server is None:
+            return None
+        if self.is_dropped or self.schedule_dropped:
+            self.frames_withheld += 1
+            return None
+        self._server.frozen = self.is_frozen or self.schedule_frozen
+        return self._server
 
     @property
     def can_emit_ahead(self) -> bool:
@@ -116,15 +123,11 @@ class MocapOutput:
         frame shows only earlier poses (a positive latency), and the state is
         recorded unless the frame was withheld, as :meth:`emit` would have.
         """
-        self._record_pending = False
-        if self._server is None:
+        server = self._admit()
+        self._record_pending = server is not None
+        if server is None:
             return False
-        if self.is_dropped or self.schedule_dropped:
-            self.frames_withheld += 1
-            return False
-        self._server.frozen = self.is_frozen or self.schedule_frozen
-        self._record_pending = True
-        if self._server.send_frame_ahead(frame, t_s):
+        if server.send_frame_ahead(frame, t_s):
             self.frames_sent += 1
             return True
         return False

@@ -7,7 +7,11 @@ traffic flows on real UDP sockets in between.
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import os
+import socket
+import struct
 from collections.abc import AsyncIterator, Mapping, Sequence
 from types import SimpleNamespace
 
@@ -83,7 +87,34 @@ async def takeoff_to_offboard(v: MockVehicle, c: MavlinkClient, alt_m: float = 1
     await stream(v, c, 4.0, pos_ned_m=hover)
 
 
+@contextlib.asynccontextmanager
+async def natnet_frames(v: MockVehicle) -> AsyncIterator[list[bytes]]:
+    """A NatNet client socket on loopback: sends NAT_CONNECT to ``v`` and collects every datagram it gets."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+    sock.bind(("127.0.0.1", 0))
+    frames: list[bytes] = []
+
+    def read() -> None:
+        while True:
+            try:
+                frames.append(sock.recv(65535))
+            except BlockingIOError:
+                return
+
+    loop = asyncio.get_running_loop()
+    loop.add_reader(sock.fileno(), read)
+    try:
+        sock.sendto(struct.pack("<HH", 0, 0), v.natnet_command_address)  # NAT_CONNECT
+        yield frames
+    finally:
+        loop.remove_reader(sock.fileno())
+        sock.close()
+
+
 @pytest.fixture
 def fly() -> SimpleNamespace:
     """The helpers above, for test modules (``fly.stream(...)``, ``fly.takeoff_to_offboard(...)``)."""
-    return SimpleNamespace(stream=stream, takeoff_to_offboard=takeoff_to_offboard, options=stepped_options)
+    return SimpleNamespace(
+        stream=stream, takeoff_to_offboard=takeoff_to_offboard, options=stepped_options, natnet_frames=natnet_frames
+    )

@@ -10,9 +10,7 @@ sends the same NatNet bytes and ends in the same state.
 
 from __future__ import annotations
 
-import asyncio
 import dataclasses
-import socket
 import struct
 from typing import Any
 
@@ -47,31 +45,14 @@ async def _fly(fly: Any) -> tuple[list[bytes], np.ndarray, dict[str, int]]:
     options: VehicleOptions = fly.options(
         mocap=MocapLinkConfig(command_port=0, data_port_target=None), vehicle=_vehicle(), seed=5
     )
-    async with MockVehicle.start(options) as v:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.setblocking(False)
-        sock.bind(("127.0.0.1", 0))
-        frames: list[bytes] = []
-
-        def read() -> None:
-            while True:
-                try:
-                    frames.append(sock.recv(65535))
-                except BlockingIOError:
-                    return
-
-        loop = asyncio.get_running_loop()
-        loop.add_reader(sock.fileno(), read)
+    async with MockVehicle.start(options) as v, fly.natnet_frames(v) as frames:
         client = await MavlinkClient.open(v.mavlink_address)
         try:
             client.heartbeat()
-            sock.sendto(struct.pack("<HH", 0, 0), v.natnet_command_address)  # NAT_CONNECT
             await v.step(1)
             await fly.takeoff_to_offboard(v, client)  # 4.2 s: climbs to 1.5 m
             await fly.stream(v, client, 1.5, pos_ned_m=(0.4, -0.2, -1.2))  # through the faults
         finally:
-            loop.remove_reader(sock.fileno())
-            sock.close()
             client.close()
         s = v.ground_truth
         truth = np.concatenate([s.drone_pos_ned_m, s.drone_vel_ned_m_s, s.load_pos_ned_m, s.load_vel_ned_m_s])

@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import os
-import socket
 import struct
 from typing import Any
 
@@ -131,49 +130,30 @@ def _marker_bytes(frame: bytes) -> bytes:
 
 async def test_mocap_frozen_and_dropped(fly: Any) -> None:
     options = fly.options(mocap=MocapLinkConfig(command_port=0, data_port_target=None))
-    async with MockVehicle.start(options) as v:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.setblocking(False)
-        sock.bind(("127.0.0.1", 0))
-        frames: list[bytes] = []
+    async with MockVehicle.start(options) as v, fly.natnet_frames(v) as frames:
+        await v.step(2)
+        frames.clear()
+        await v.step(10)
+        healthy = [f for f in frames if struct.unpack_from("<H", f)[0] == 7]
+        assert len(healthy) == 10
+        assert len({_marker_bytes(f) for f in healthy}) == 10  # measurement noise
 
-        def read() -> None:
-            while True:
-                try:
-                    frames.append(sock.recv(65535))
-                except BlockingIOError:
-                    return
+        v.faults.mocap_frozen()
+        await v.step(1)
+        frames.clear()
+        await v.step(10)
+        frozen = [f for f in frames if struct.unpack_from("<H", f)[0] == 7]
+        assert len(frozen) == 10 and len({_marker_bytes(f) for f in frozen}) == 1
+        assert len({struct.unpack_from("<i", f, 4)[0] for f in frozen}) == 10  # fresh frame numbers
 
-        loop = asyncio.get_running_loop()
-        loop.add_reader(sock.fileno(), read)
-        try:
-            sock.sendto(struct.pack("<HH", 0, 0), v.natnet_command_address)  # NAT_CONNECT
-            await v.step(2)
-            frames.clear()
-            await v.step(10)
-            healthy = [f for f in frames if struct.unpack_from("<H", f)[0] == 7]
-            assert len(healthy) == 10
-            assert len({_marker_bytes(f) for f in healthy}) == 10  # measurement noise
-
-            v.faults.mocap_frozen()
-            await v.step(1)
-            frames.clear()
-            await v.step(10)
-            frozen = [f for f in frames if struct.unpack_from("<H", f)[0] == 7]
-            assert len(frozen) == 10 and len({_marker_bytes(f) for f in frozen}) == 1
-            assert len({struct.unpack_from("<i", f, 4)[0] for f in frozen}) == 10  # fresh frame numbers
-
-            v.faults.mocap_frozen(False)
-            v.faults.mocap_dropped()
-            frames.clear()
-            await v.step(10)
-            assert frames == []
-            v.faults.mocap_dropped(False)
-            await v.step(5)
-            assert len(frames) == 5
-        finally:
-            loop.remove_reader(sock.fileno())
-            sock.close()
+        v.faults.mocap_frozen(False)
+        v.faults.mocap_dropped()
+        frames.clear()
+        await v.step(10)
+        assert frames == []
+        v.faults.mocap_dropped(False)
+        await v.step(5)
+        assert len(frames) == 5
 
 
 async def test_a_simulation_error_surfaces_instead_of_hanging(fly: Any) -> None:
