@@ -8,7 +8,7 @@ timestamp, right after the datagram is parsed) to the return of the setpoint's
 encoding and the .tlog tap. The headline numbers have the vehicle in the same process
 (its physics runs between frames, not inside the window); the same run with
 ``sitl-mock`` as a separate process and the synchronous core alone (no event loop)
-are reported beside them.
+are reported beside them, each with the lockstep loop's real-time factor (``rtf``).
 
 Prints ONE JSON object. Target: p99 <= 0.5 ms. On a shared machine the wall-clock tails are
 the scheduler's (other processes preempt this one); ``core_only_cpu`` is the same work in
@@ -139,9 +139,12 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
         d = Daemon(cfg, run, PoliciesCable("geometric", np.zeros(3), 0.5), run_dir=work / "run",
                    latency_window=4 * n_frames)  # fmt: skip
 
+        marks: list[tuple[int, float]] = []  # (frames answered, wall clock), every 0.1 s
+
         async def stop_when_done() -> None:
             while d.counters["frames"] < n_frames + 1:
                 await asyncio.sleep(0.1)
+                marks.append((d.counters["frames"], time.perf_counter()))
             d.request_stop()
 
         watcher = asyncio.create_task(stop_when_done())
@@ -151,7 +154,10 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
     lat = list(d.latencies_s)[1 : n_frames + 1]
     phases = list(d.latency_phases)[1 : n_frames + 1]
     swing = [x for x, p in zip(lat, phases, strict=True) if p is Phase.SWING]
-    return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d}
+    # the loop's real-time factor from the 250th frame on (before it: the lockstep's first-peer wait)
+    steady = [m for m in marks if m[0] >= 250]
+    rtf = (steady[-1][0] - steady[0][0]) * 0.004 / (steady[-1][1] - steady[0][1]) if len(steady) > 1 else math.nan
+    return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d, "rtf": rtf}
 
 
 def core_only(d: Daemon, n_frames: int) -> tuple[list[float], list[float]]:
@@ -236,8 +242,12 @@ def main() -> int:
         "meets_target": full["p99_ms"] <= 0.5,
         "swing_frames": len(swing),
         "swing": percentiles_ms(swing) if swing else None,
+        "rtf": round(inproc["rtf"], 2),  # type: ignore[call-overload]
+        "rtf_what": "simulation seconds per wall second of the whole lockstep loop (vehicle and daemon "
+        "in one event loop)",
         "separate_process": {
             **percentiles_ms(sep["lat"]),  # type: ignore[arg-type]
+            "rtf": round(sep["rtf"], 2),  # type: ignore[call-overload]
             "what": "the same with sitl-mock in its own process: sendto on loopback wakes the waiting "
             "vehicle, so the OS scheduler's context switch lands inside the window",
         },
