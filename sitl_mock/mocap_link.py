@@ -5,7 +5,8 @@ server: where it listens (command port) and where frames go (data port),
 whether mocap is emitted at all, and the frozen / dropped faults set by the
 run-time fault API or the vehicle file's schedule. A frozen tracker repeats
 the last poses it sent (the emitter's ``frozen``: fresh frame numbers and
-timestamps, same poses); a dropped one sends nothing. Noise, latency,
+timestamps, same poses); a dropped one sends nothing but goes on tracking, so
+the first frame after the drop shows the current poses. Noise, latency,
 dropouts and lost frames of a healthy tracker are the emitter's own
 (``mocap`` section of the vehicle file).
 """
@@ -95,6 +96,8 @@ class MocapOutput:
         """
         server = self._admit()
         if server is None:
+            if self._server is not None:  # withheld: the tracker still tracks (see record)
+                self._server.record_state(t_s, state)
             return False
         if server.send_frame(frame, t_s, state):
             self.frames_sent += 1
@@ -121,10 +124,10 @@ class MocapOutput:
 
         The same frames, faults and counters as ``emit(frame, t_s, state)``: the
         frame shows only earlier poses (a positive latency), and the state is
-        recorded unless the frame was withheld, as :meth:`emit` would have.
+        recorded next, withheld frame or not, as :meth:`emit` records it.
         """
         server = self._admit()
-        self._record_pending = server is not None
+        self._record_pending = self._server is not None
         if server is None:
             return False
         if server.send_frame_ahead(frame, t_s):
@@ -133,7 +136,7 @@ class MocapOutput:
         return False
 
     def record(self, t_s: float, state: PhysicsState) -> None:
-        """The state of the frame :meth:`emit_ahead` handled (nothing if it was withheld)."""
+        """The state of the frame :meth:`emit_ahead` handled (sent or withheld)."""
         if self._record_pending and self._server is not None:
             self._server.record_state(t_s, state)
         self._record_pending = False

@@ -411,8 +411,19 @@ class FrameSource:
         return self._packet_recorded(frame_number, timestamp_s, version)
 
     def record_state(self, timestamp_s: float, state: PhysicsState) -> None:
-        """Record the poses of the frame at ``timestamp_s`` that :meth:`packet_ahead` sent."""
-        self._history.append((timestamp_s, _raw_poses(state)))
+        """Record the poses at ``timestamp_s`` without building a frame.
+
+        For the frame :meth:`packet_ahead` sent, and for a frame withheld (the mocap
+        dropped): the tracker goes on tracking, so the frame after a drop shows the
+        pose ``latency_s`` before it, not the last one before the drop. Poses no
+        later frame can sample are let go here (the next sample would drop them),
+        so a long drop holds one latency's worth.
+        """
+        history = self._history
+        history.append((timestamp_s, _raw_poses(state)))
+        t_sample = timestamp_s - self.cfg.latency_s
+        while len(history) > 1 and history[1][0] <= t_sample + 1e-9:
+            history.popleft()
 
     def _packet(self, frame_number: int, timestamp_s: float, poses: _RawPoses, version: Version) -> bytes | None:
         self._history.append((timestamp_s, poses))

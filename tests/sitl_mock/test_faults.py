@@ -21,6 +21,7 @@ from sitl_mock.mocap_link import MocapLinkConfig
 from sitl_mock.modes import Mode
 from sitl_mock.vehicle import MockVehicle
 from sitl_mock.vehicle_config import VehicleConfig
+from tests.sitl_mock.test_natnet import parse_frame
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -154,6 +155,11 @@ async def test_mocap_frozen_and_dropped(fly: Any) -> None:
         v.faults.mocap_dropped(False)
         await v.step(5)
         assert len(frames) == 5
+        # the tracker went on tracking: the first frame after the drop shows the pose
+        # latency_s before it (not the last one before the drop, 10 frames older)
+        first = parse_frame(frames[0], 4, 1)
+        latency_s = v.options.vehicle.mocap.latency_s
+        assert first["timestamp"] == pytest.approx(first["frame"] * v.dt_s - latency_s, abs=1e-9)
 
 
 async def test_a_simulation_error_surfaces_instead_of_hanging(fly: Any) -> None:

@@ -31,8 +31,9 @@ from sitl_mock.natnet import (
     Pose,
     RigidBodySample,
     encode_frame,
+    poses_from_state,
 )
-from sitl_mock.physics import hover_state
+from sitl_mock.physics import PhysicsState, hover_state
 from sitl_mock.vehicle_config import VehicleConfig
 
 # --------------------------------------------------------------------------- independent parser
@@ -353,6 +354,28 @@ def test_latency_delays_the_pose_and_shows_in_the_timestamps() -> None:
     assert last is not None
     assert last.rigid_bodies[0].pos_m[0] == pytest.approx(0.16, abs=1e-9)  # frame 16's pose at frame 19
     assert last.transmit_ticks - last.mid_exposure_ticks == round(0.012 * CLOCK_FREQUENCY_HZ)
+
+
+def test_after_a_drop_the_frame_shows_the_current_pose() -> None:
+    """A dropped tracker sends nothing but goes on tracking (the vehicle records every frame's
+    state): the first frame after the drop samples the pose ``latency_s`` before it, not the
+    last one before the drop, and the drop holds no more history than the latency needs."""
+    cfg = _quiet(VehicleConfig.default(), latency_s=0.008)
+    src = _source(cfg)
+    state = hover_state(cfg, (0.0, 0.0, -1.0))
+
+    def at(k: int) -> PhysicsState:
+        return state._replace(drone_pos_ned_m=np.array([k * 0.01, 0.0, -1.0]))
+
+    for k in range(10):
+        src.packet_from_state(k, k * 0.004, at(k))
+    for k in range(10, 510):  # a 2 s drop: states recorded, no frame built
+        src.record_state(k * 0.004, at(k))
+    assert len(src._history) <= 3
+    frame = src.frame(510, 510 * 0.004, *poses_from_state(at(510)))
+    assert frame is not None
+    assert frame.timestamp_s == pytest.approx(508 * 0.004, abs=1e-12)
+    assert frame.rigid_bodies[0].pos_m[0] == pytest.approx(5.08, abs=1e-9)  # frame 508's pose
 
 
 def test_dropouts_lost_frames_and_freezing() -> None:
