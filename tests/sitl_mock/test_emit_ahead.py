@@ -61,7 +61,16 @@ async def _fly(fly: Any) -> tuple[list[bytes], np.ndarray, dict[str, int]]:
 
 
 async def test_frames_sent_ahead_are_the_frames_sent_after(fly: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = {"ahead": 0}
+    emit_ahead = MocapOutput.emit_ahead
+
+    def counted(self: MocapOutput, frame: int, t_s: float) -> bool:
+        calls["ahead"] += 1
+        return emit_ahead(self, frame, t_s)
+
+    monkeypatch.setattr(MocapOutput, "emit_ahead", counted)
     ahead_frames, ahead_truth, ahead_counts = await _fly(fly)
+    assert calls["ahead"] == ahead_counts["frame"] - 1  # every frame but the first went ahead
     monkeypatch.setattr(MocapOutput, "can_emit_ahead", property(lambda self: False))
     after_frames, after_truth, after_counts = await _fly(fly)
     assert ahead_counts == after_counts
