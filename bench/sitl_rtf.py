@@ -18,7 +18,7 @@ involved; on a loaded machine the wall figure mostly measures the other jobs):
   (their sum exceeds the wall time: the vehicle sends each frame before its physics
   step, so the client answers while the vehicle computes).
 
-Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 20]``.
+Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 60]``.
 """
 
 from __future__ import annotations
@@ -279,7 +279,7 @@ async def companion_mission(cable_m: float, seed: int, profile: Path | None = No
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--seconds", type=float, default=20.0, help="simulation seconds per measurement")
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulation seconds per measurement (the lockstep loop runs ~3 s of wall at 20x)")
     ap.add_argument("--companion-only", action="store_true", help="only the mission with the real companion")
     ap.add_argument("--cable", type=float, default=0.5, help="cable length of the companion mission [m]")
     ap.add_argument("--seed", type=int, default=11, help="seed of the companion mission")
