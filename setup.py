@@ -117,7 +117,6 @@ def _generate() -> list[Extension]:
         from mypyc.build import mypycify
 
         # no config file: pyproject's [tool.mypy] checks the whole project, this compiles four modules
-        # (the build environment may lack numpy's types: they are then Any, which mypyc treats alike)
         options = ["--config-file", "", "--ignore-missing-imports", "--python-version", "3.11"]
         return list(mypycify([*options, *NATIVE_MODULES], opt_level="3", group_name=GROUP))
     except (Exception, SystemExit) as exc:  # mypyc reports type errors by exiting

@@ -156,7 +156,8 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
     swing = [x for x, p in zip(lat, phases, strict=True) if p is Phase.SWING]
     # the loop's real-time factor from the 250th frame on (before it: the lockstep's first-peer wait)
     steady = [m for m in marks if m[0] >= 250]
-    rtf = (steady[-1][0] - steady[0][0]) * 0.004 / (steady[-1][1] - steady[0][1]) if len(steady) > 1 else math.nan
+    period_s = cfg.mocap.period_s
+    rtf = (steady[-1][0] - steady[0][0]) * period_s / (steady[-1][1] - steady[0][1]) if len(steady) > 1 else math.nan
     return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d, "rtf": rtf}
 
 

@@ -48,7 +48,6 @@ class MocapOutput:
         self._server: NatNetServer | None = None
         self.frames_sent = 0
         self.frames_withheld = 0
-        self._record_pending = False
 
     async def open(self) -> None:
         """Start the NatNet server (if enabled)."""
@@ -127,7 +126,6 @@ class MocapOutput:
         recorded next, withheld frame or not, as :meth:`emit` records it.
         """
         server = self._admit()
-        self._record_pending = self._server is not None
         if server is None:
             return False
         if server.send_frame_ahead(frame, t_s):
@@ -136,7 +134,6 @@ class MocapOutput:
         return False
 
     def record(self, t_s: float, state: PhysicsState) -> None:
-        """The state of the frame :meth:`emit_ahead` handled (sent or withheld)."""
-        if self._record_pending and self._server is not None:
+        """The state of the frame :meth:`emit_ahead` handled (sent or withheld): call once after each."""
+        if self._server is not None:
             self._server.record_state(t_s, state)
-        self._record_pending = False

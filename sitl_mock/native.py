@@ -53,12 +53,14 @@ class BuildStatus:
         return self.error is None and bool(self.modules) and not self.stale
 
 
-def _extension_path(package_dir: Path, leaf: str) -> Path | None:
-    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-        p = package_dir / f"{leaf}{suffix}"
-        if p.exists():
-            return p
-    return None
+def _compiled_modules(package_dir: Path) -> set[str]:
+    """The modules with a compiled extension in ``package_dir`` (the group's library aside)."""
+    return {
+        f"sitl_mock.{p.name.split('.', 1)[0]}"
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES
+        for p in package_dir.glob(f"*{suffix}")
+        if not p.name.startswith("_native__mypyc")
+    }
 
 
 def build_status(package_dir: Path = PACKAGE_DIR) -> BuildStatus:
@@ -73,7 +75,7 @@ def build_status(package_dir: Path = PACKAGE_DIR) -> BuildStatus:
             raise ValueError("'modules' must map module names to SHA-256 strings")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         return BuildStatus(error=f"{manifest}: {exc}")
-    stale, compiled = [], []
+    stale = []
     for name, digest in hashes.items():
         leaf = name.rsplit(".", 1)[-1]
         src = package_dir / f"{leaf}.py"
@@ -82,9 +84,8 @@ def build_status(package_dir: Path = PACKAGE_DIR) -> BuildStatus:
                 stale.append(name)
         except OSError:
             stale.append(name)
-        if _extension_path(package_dir, leaf) is not None:
-            compiled.append(name)
-    return BuildStatus(tuple(hashes), tuple(stale), tuple(compiled))
+    extensions = _compiled_modules(package_dir)
+    return BuildStatus(tuple(hashes), tuple(stale), tuple(n for n in hashes if n in extensions))
 
 
 class _FromSource:
@@ -113,13 +114,7 @@ def install_guard(package_dir: Path = PACKAGE_DIR) -> BuildStatus:
     if status.usable and not pure:
         return status
     # every module with a compiled extension here: a build without its manifest is not trusted either
-    extensions = {
-        f"sitl_mock.{p.name.split('.', 1)[0]}"
-        for suffix in importlib.machinery.EXTENSION_SUFFIXES
-        for p in package_dir.glob(f"*{suffix}")
-        if not p.name.startswith("_native__mypyc")
-    }
-    names = set(status.modules) | extensions
+    names = set(status.modules) | _compiled_modules(package_dir)
     if not names:
         return status
     if not pure:
