@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from policies.smallvec import all_finite
+
 Array = NDArray[np.float64]
 
 _NAN3 = np.full(3, np.nan)
@@ -110,7 +112,7 @@ def critical_beta(alpha: float) -> float:
 
 def quat_to_rot(q_wxyz: Array) -> Array:
     """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z), body to world."""
-    w, x, y, z = (float(c) for c in q_wxyz)
+    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64).tolist()
     n = math.sqrt(w * w + x * x + y * y + z * z)
     if not n > 0.0 or not math.isfinite(n):
         raise ValueError(f"not a quaternion: {q_wxyz!r}")
@@ -126,7 +128,7 @@ def quat_to_rot(q_wxyz: Array) -> Array:
 
 def tilt_rad(q_wxyz: Array) -> float:
     """Angle between the body's down axis and NED down."""
-    w, x, y, z = (float(c) for c in q_wxyz)
+    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64).tolist()
     n2 = w * w + x * x + y * y + z * z
     c = 1.0 - 2.0 * (x * x + y * y) / n2
     return math.acos(max(-1.0, min(1.0, c)))
@@ -238,10 +240,10 @@ def estimate_update(
     for ``params.predict_frames`` frames and count the stale frames.
     ``cable_length`` is (length, sigma, valid) of the source chosen upstream.
     """
-    drone_ok = drone_pos_ned_m is not None and bool(np.all(np.isfinite(drone_pos_ned_m)))
-    q_ok = drone_q_wxyz is not None and bool(np.all(np.isfinite(drone_q_wxyz)))
+    drone_ok = drone_pos_ned_m is not None and all_finite(drone_pos_ned_m)
+    q_ok = drone_q_wxyz is not None and all_finite(drone_q_wxyz)
     q_ok = q_ok and float(np.dot(drone_q_wxyz, drone_q_wxyz)) > 1e-6  # type: ignore[arg-type]
-    load_ok = load_pos_ned_m is not None and bool(np.all(np.isfinite(load_pos_ned_m)))
+    load_ok = load_pos_ned_m is not None and all_finite(load_pos_ned_m)
 
     drone: AlphaBetaState | None
     if drone_ok and q_ok:

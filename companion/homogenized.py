@@ -32,6 +32,7 @@ from companion.supervisor import AbortReason, ValidityRange, check_validity
 from policies.homogeneity import ActionForm, DriverLoadHomogeneity
 from policies.models import G_M_S2
 from policies.runtime import PolicyManifest, load_policy
+from policies.smallvec import all_finite
 
 Array = NDArray[np.float64]
 ActFn = Callable[[Array], Array]
@@ -252,7 +253,7 @@ class PolicyRunner:
         if sampled:
             obs = self.observe(est, state, axis_ned, target_offset_m)
             u_nd = 0.0
-            if not np.all(np.isfinite(obs)):
+            if not all_finite(obs):
                 fault = f"non-finite observation {np.round(obs, 4).tolist()}"
             else:
                 u_raw = float(self.act(obs)[0])

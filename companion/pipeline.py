@@ -63,6 +63,7 @@ from companion.supervisor import (
     supervisor_step,
 )
 from policies.models import G_M_S2
+from policies.smallvec import all_finite
 
 Array = NDArray[np.float64]
 log = logging.getLogger(__name__)
@@ -81,6 +82,16 @@ FRAMELOG_COLUMNS = (
     "sp_ax_m_s2", "sp_ay_m_s2", "sp_az_m_s2", "sp_qw", "sp_qx", "sp_qy", "sp_qz", "sp_thrust_nd",
     "compute_s",
 )  # fmt: skip
+_DRONE_POS_COLUMNS = ("drone_x_m", "drone_y_m", "drone_z_m")
+_DRONE_VEL_COLUMNS = ("drone_vx_m_s", "drone_vy_m_s", "drone_vz_m_s")
+_LOAD_POS_COLUMNS = ("load_x_m", "load_y_m", "load_z_m")
+_OBSERVATION_COLUMNS = ("z0", "z1", "z2", "z3")
+_SETPOINT_COLUMNS = (
+    ("sp_x_m", "sp_y_m", "sp_z_m"),
+    ("sp_vx_m_s", "sp_vy_m_s", "sp_vz_m_s"),
+    ("sp_ax_m_s2", "sp_ay_m_s2", "sp_az_m_s2"),
+)
+_ATTITUDE_COLUMNS = ("sp_qw", "sp_qx", "sp_qy", "sp_qz")
 
 
 @dataclass(frozen=True, slots=True)
@@ -300,7 +311,7 @@ class FlightPipeline:
     # ---------------------------------------------------------------- phases
 
     def _here(self, est: Estimate) -> Array | None:
-        if est.drone_valid and np.all(np.isfinite(est.drone_pos_ned_m)):
+        if est.drone_valid and all_finite(est.drone_pos_ned_m):
             return est.drone_pos_ned_m
         return self.supervisor.last_good_pos_ned_m
 
@@ -421,13 +432,12 @@ def step_row(
         "swing_rate_rad_s": e.swing_rate_rad_s[0], "swing_across_rate_rad_s": e.swing_rate_rad_s[1],
         "compute_s": compute_s,
     }  # fmt: skip
-    for i, axis in enumerate("xyz"):
-        row[f"drone_{axis}_m"] = e.drone_pos_ned_m[i]
-        row[f"drone_v{axis}_m_s"] = e.drone_vel_ned_m_s[i]
-        row[f"load_{axis}_m"] = e.load_pos_ned_m[i]
+    # the column names are constants (no f-string per value per frame); .tolist() gives the floats
+    row.update(zip(_DRONE_POS_COLUMNS, e.drone_pos_ned_m.tolist(), strict=True))
+    row.update(zip(_DRONE_VEL_COLUMNS, e.drone_vel_ned_m_s.tolist(), strict=True))
+    row.update(zip(_LOAD_POS_COLUMNS, e.load_pos_ned_m.tolist(), strict=True))
     if pol is not None:
-        for i, v in enumerate(pol.observation[:4]):
-            row[f"z{i}"] = float(v)
+        row.update(zip(_OBSERVATION_COLUMNS, map(float, pol.observation[:4]), strict=False))
         row.update(
             u_nd=pol.u_nd,
             accel_cmd_m_s2=pol.accel_m_s2,
@@ -435,13 +445,10 @@ def step_row(
             sampled=float(pol.sampled),
         )
     if isinstance(sp, PositionTarget):
-        for name, vec in (("", sp.pos_ned_m), ("v", sp.vel_ned_m_s), ("a", sp.acc_ned_m_s2)):
+        for names, vec in zip(_SETPOINT_COLUMNS, (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2), strict=True):
             if vec is not None:
-                unit = "_m" if name == "" else ("_m_s" if name == "v" else "_m_s2")
-                for i, axis in enumerate("xyz"):
-                    row[f"sp_{name}{axis}{unit}"] = float(vec[i])
+                row.update(zip(names, map(float, vec), strict=True))
     elif isinstance(sp, AttitudeTarget):
-        for i, c in enumerate("wxyz"):
-            row[f"sp_q{c}"] = float(sp.q_wxyz[i])
+        row.update(zip(_ATTITUDE_COLUMNS, map(float, sp.q_wxyz), strict=True))
         row["sp_thrust_nd"] = sp.thrust_nd
     return row

@@ -50,6 +50,7 @@ from companion.phases import (
     next_phase,
 )
 from policies.models import G_M_S2
+from policies.smallvec import all_finite, norm
 
 Array = NDArray[np.float64]
 
@@ -235,12 +236,9 @@ def _cable_for_swing(
 
 
 def _near(pos: Array, target: Array | None, vel: Array, p: SupervisorParams) -> bool:
-    if target is None or not np.all(np.isfinite(pos)):
+    if target is None or not all_finite(pos):
         return False
-    return bool(
-        np.linalg.norm(pos - target) <= p.arrive_radius_m
-        and np.linalg.norm(vel) <= p.arrive_speed_m_s
-    )
+    return norm(pos - target) <= p.arrive_radius_m and norm(vel) <= p.arrive_speed_m_s
 
 
 def _settled(est: Estimate, p: SupervisorParams) -> bool:

@@ -42,6 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from policies.models import G_M_S2
 from policies.rls import RlsState, rls_init, rls_update
+from policies.smallvec import all_finite, norm
 from policies.window import RobustWindow, RollingWindow, median
 
 Array = NDArray[np.float64]
@@ -70,7 +71,7 @@ class CableEstimate:
 
 def quat_to_rotmat(q_wxyz: ArrayLike) -> Array:
     """Rotation matrix (body to NED) of a unit quaternion ``[w, x, y, z]``."""
-    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64)
+    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64).tolist()  # floats: numpy scalars cost more per operation
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -117,10 +118,10 @@ def _vec(name: str, value: ArrayLike, size: int) -> Array:
 
 
 def _unit_quat(q: Array) -> Array | None:
-    norm = float(np.linalg.norm(q))
-    if not math.isfinite(norm) or abs(norm - 1.0) > 0.05:
+    size = norm(q)
+    if not math.isfinite(size) or abs(size - 1.0) > 0.05:
         return None
-    return q / norm
+    return q / size
 
 
 def _is_outlier(window: RobustWindow, dist: float, k: float, min_samples: int) -> bool:
@@ -155,10 +156,10 @@ class _FrameCounter:
             return None
         self._t_last = t
         qn = _unit_quat(q)
-        if qn is None or not np.isfinite(p).all():
+        if qn is None or not all_finite(p):
             self.n_rejected += 1
             return None
-        if load is None or not np.isfinite(load).all():
+        if load is None or not all_finite(load):
             self.n_dropouts += 1
             return None
         return p, qn, load
@@ -219,7 +220,7 @@ class GeometricCableEstimator:
         if frame is not None:
             p, q, load = frame
             attach = attachment_point_ned(p, q, self.config.attach_offset_body_m)
-            dist = float(np.linalg.norm(load - attach))
+            dist = norm(load - attach)
             if _is_outlier(self._d, dist, self.config.outlier_k, self.config.min_samples):
                 self._frames.n_rejected += 1
             else:
@@ -357,11 +358,11 @@ class DynamicCableEstimator:
                                                            drone_acc_ned_m_s2, 3)
         frame = self._frames.check(t_s, drone_pos_ned_m, drone_q_wxyz, load_pos_ned_m)
         t = float(t_s)
-        if frame is not None and (acc is None or np.isfinite(acc).all()):
+        if frame is not None and (acc is None or all_finite(acc)):
             p, q, load = frame
             attach = attachment_point_ned(p, q, cfg.attach_offset_body_m)
             r = load - attach
-            dist = float(np.linalg.norm(r))
+            dist = norm(r)
             if dist < 1e-3 or _is_outlier(self._dist, dist, cfg.outlier_k, _GATE_MIN_SAMPLES):
                 self._frames.n_rejected += 1
             else:
@@ -411,12 +412,12 @@ class DynamicCableEstimator:
             self._frames.n_rejected += int(inl.size - np.count_nonzero(inl))
             coef = np.asarray(np.linalg.lstsq(vander[inl], rows[inl], rcond=None)[0], np.float64)
         n = coef[0, 0:3]
-        n = n / np.linalg.norm(n)
+        n = n / norm(n)
         n_dot = coef[1, 0:3] - float(coef[1, 0:3] @ n) * n
         n_ddot = 2.0 * coef[2, 0:3]
         acc = coef[0, 6:9] if self._acc_given else 2.0 * coef[2, 3:6]
         phi, y = slung_swing_regression(n, n_dot, n_ddot, acc, cfg.g_m_s2)
-        phi_norm = float(np.linalg.norm(phi))
+        phi_norm = norm(phi)
         if phi_norm < cfg.min_excitation_m_s2:
             return
         # the vector regression y = phi c, projected on phi: the same least squares

@@ -40,6 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from policies.smallvec import all_finite
+
 Array = NDArray[np.float64]
 
 _BOUND_TOL = 1e-12
@@ -105,7 +107,7 @@ def _finite_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> Array:
     arr = np.asarray(value, dtype=np.float64)
     if arr.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not all_finite(arr):
         raise ValueError(f"{name} must be finite, got {arr!r}")
     return arr
 
@@ -206,7 +208,7 @@ def rls_update(state: RlsState, phi: ArrayLike, y: float, forgetting: float) -> 
     cov = (p - p_phi[:, None] * (p_phi[None, :] / denom)) / lam
     cov = 0.5 * (cov + cov.T)
     cov = _clamp_cov(cov, state.cov_max_chol, state.cov_max_whiten)
-    if not (np.isfinite(theta).all() and np.isfinite(cov).all()):
+    if not (all_finite(theta) and all_finite(cov)):
         raise ValueError(
             f"rls update overflowed (phi={ph!r}, y={yv!r}); the inputs are badly scaled"
         )

@@ -85,6 +85,7 @@ class FrameLogWriter:
         self.path = Path(path)
         self.columns = tuple(names)
         self._column_set = frozenset(names)
+        self._nans = (_NAN,) * len(names)
         self.meta = dict(meta or {})
         self.block_period_s = block_period_s
         self.max_block_rows = max_block_rows
@@ -117,11 +118,11 @@ class FrameLogWriter:
 
     def write(self, row: Mapping[str, float]) -> bool:
         """Queue one row (missing columns are NaN); unknown names raise ValueError."""
-        extra = row.keys() - self._column_set
-        if extra:
+        if not self._column_set.issuperset(row):
+            extra = row.keys() - self._column_set
             raise ValueError(f"frame log row has columns outside the schema: {sorted(extra)}")
-        try:
-            values = tuple(float(row.get(c, _NAN)) for c in self.columns)
+        try:  # float(row.get(c, nan)) for each column, by map (a generator costs more per row)
+            values = tuple(map(float, map(row.get, self.columns, self._nans)))
         except (TypeError, ValueError):
             bad = next(c for c in self.columns if not _is_number(row.get(c, _NAN)))
             raise ValueError(f"frame log column {bad!r}: {row[bad]!r} is not a number") from None
