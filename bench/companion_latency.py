@@ -36,11 +36,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from companion.config import config_from_dict
+from companion.config import CompanionConfig, config_from_dict
 from companion.daemon import Daemon
-from companion.estimator import PoliciesCable
+from companion.estimator import CableSource, PoliciesCable
 from companion.homogenized import PhysicalParams, PolicyLoadError, PolicyRunner, load_artifact
-from companion.supervisor import Phase
+from companion.pipeline import FlightPipeline
+from companion.supervisor import Phase, SupervisorState
 from policies.artifacts import SCHEMA_VERSION, PolicyManifest, save_artifact
 from policies.runtime import limit_blas_threads
 
@@ -161,15 +162,10 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
     return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d, "rtf": rtf}
 
 
-def core_only(d: Daemon, n_frames: int) -> tuple[list[float], list[float]]:
-    """The synchronous core on synthetic swing frames: pipeline.step + encode + sendto (loopback)."""
-    import socket
-
-    from companion.link.codec import make_codec
-    from companion.pipeline import FlightPipeline, FrameInput, VehicleView
-    from companion.supervisor import SupervisorState
-
-    pipe = FlightPipeline(d.cfg, d.pipeline.runner, d.pipeline.estimator.cable)
+def swing_pipeline(cfg: CompanionConfig, run: PolicyRunner, cable: CableSource) -> tuple[FlightPipeline, np.ndarray]:
+    """A pipeline already in the swing phase at the start point (and that point), for the
+    synchronous core's benchmarks: every frame it gets runs the policy's whole path."""
+    pipe = FlightPipeline(cfg, run, cable)
     start = pipe.params.start_ned_m(0.5)
     pipe.supervisor = SupervisorState(phase=Phase.SWING, phase_since_t_s=0.0, start_ned_m=start, hold_ned_m=start,
                                       takeoff_ned_m=start, cable_length_m=0.5, swing_start_t_s=0.0,
@@ -180,6 +176,17 @@ def core_only(d: Daemon, n_frames: int) -> tuple[list[float], list[float]]:
             0.0, start, np.array([1.0, 0, 0, 0]), start + np.array([0.0, 0.0, 0.5])
         ),
     )
+    return pipe, start
+
+
+def core_only(d: Daemon, n_frames: int) -> tuple[list[float], list[float]]:
+    """The synchronous core on synthetic swing frames: pipeline.step + encode + sendto (loopback)."""
+    import socket
+
+    from companion.link.codec import make_codec
+    from companion.pipeline import FrameInput, VehicleView
+
+    pipe, start = swing_pipeline(d.cfg, d.pipeline.runner, d.pipeline.estimator.cable)
     mav = make_codec(1, 191)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

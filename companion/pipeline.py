@@ -82,16 +82,7 @@ FRAMELOG_COLUMNS = (
     "sp_ax_m_s2", "sp_ay_m_s2", "sp_az_m_s2", "sp_qw", "sp_qx", "sp_qy", "sp_qz", "sp_thrust_nd",
     "compute_s",
 )  # fmt: skip
-_DRONE_POS_COLUMNS = ("drone_x_m", "drone_y_m", "drone_z_m")
-_DRONE_VEL_COLUMNS = ("drone_vx_m_s", "drone_vy_m_s", "drone_vz_m_s")
-_LOAD_POS_COLUMNS = ("load_x_m", "load_y_m", "load_z_m")
 _OBSERVATION_COLUMNS = ("z0", "z1", "z2", "z3")
-_SETPOINT_COLUMNS = (
-    ("sp_x_m", "sp_y_m", "sp_z_m"),
-    ("sp_vx_m_s", "sp_vy_m_s", "sp_vz_m_s"),
-    ("sp_ax_m_s2", "sp_ay_m_s2", "sp_az_m_s2"),
-)
-_ATTITUDE_COLUMNS = ("sp_qw", "sp_qx", "sp_qy", "sp_qz")
 
 
 @dataclass(frozen=True, slots=True)
@@ -432,12 +423,13 @@ def step_row(
         "swing_rate_rad_s": e.swing_rate_rad_s[0], "swing_across_rate_rad_s": e.swing_rate_rad_s[1],
         "compute_s": compute_s,
     }  # fmt: skip
-    # the column names are constants (no f-string per value per frame); .tolist() gives the floats
-    row.update(zip(_DRONE_POS_COLUMNS, e.drone_pos_ned_m.tolist(), strict=True))
-    row.update(zip(_DRONE_VEL_COLUMNS, e.drone_vel_ned_m_s.tolist(), strict=True))
-    row.update(zip(_LOAD_POS_COLUMNS, e.load_pos_ned_m.tolist(), strict=True))
+    # the names spelt out and the values by .tolist(): no f-string and no numpy scalar per value
+    row["drone_x_m"], row["drone_y_m"], row["drone_z_m"] = e.drone_pos_ned_m.tolist()
+    row["drone_vx_m_s"], row["drone_vy_m_s"], row["drone_vz_m_s"] = e.drone_vel_ned_m_s.tolist()
+    row["load_x_m"], row["load_y_m"], row["load_z_m"] = e.load_pos_ned_m.tolist()
     if pol is not None:
-        row.update(zip(_OBSERVATION_COLUMNS, map(float, pol.observation[:4]), strict=False))
+        for name, v in zip(_OBSERVATION_COLUMNS, pol.observation[:4], strict=False):
+            row[name] = float(v)
         row.update(
             u_nd=pol.u_nd,
             accel_cmd_m_s2=pol.accel_m_s2,
@@ -445,10 +437,13 @@ def step_row(
             sampled=float(pol.sampled),
         )
     if isinstance(sp, PositionTarget):
-        for names, vec in zip(_SETPOINT_COLUMNS, (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2), strict=True):
-            if vec is not None:
-                row.update(zip(names, map(float, vec), strict=True))
+        if sp.pos_ned_m is not None:
+            row["sp_x_m"], row["sp_y_m"], row["sp_z_m"] = sp.pos_ned_m.tolist()
+        if sp.vel_ned_m_s is not None:
+            row["sp_vx_m_s"], row["sp_vy_m_s"], row["sp_vz_m_s"] = sp.vel_ned_m_s.tolist()
+        if sp.acc_ned_m_s2 is not None:
+            row["sp_ax_m_s2"], row["sp_ay_m_s2"], row["sp_az_m_s2"] = sp.acc_ned_m_s2.tolist()
     elif isinstance(sp, AttitudeTarget):
-        row.update(zip(_ATTITUDE_COLUMNS, map(float, sp.q_wxyz), strict=True))
+        row["sp_qw"], row["sp_qx"], row["sp_qy"], row["sp_qz"] = sp.q_wxyz.tolist()
         row["sp_thrust_nd"] = sp.thrust_nd
     return row

@@ -156,6 +156,9 @@ async def test_attitude_mode_flight(tmp_path: Path) -> None:
     thrust = log.columns["sp_thrust_nd"][swing]
     assert np.isfinite(thrust).sum() > 0.99 * swing.sum() > 1000  # attitude targets all swing long
     assert np.all((thrust[np.isfinite(thrust)] > 0.3) & (thrust[np.isfinite(thrust)] < 0.8))
+    q = np.stack([log.columns[f"sp_q{c}"][swing] for c in "wxyz"])  # the logged attitude targets
+    sent = np.isfinite(thrust)
+    assert np.allclose(np.linalg.norm(q[:, sent], axis=0), 1.0) and np.all(np.isnan(q[:, ~sent]))
 
 
 async def test_shipped_policy_flies_the_first_swing(tmp_path: Path) -> None:
