@@ -169,7 +169,7 @@ def _clamp_cov(cov: Array, chol: Array, whiten: Array) -> Array:
     white = whiten @ cov @ whiten.T
     white = 0.5 * (white + white.T)
     n = white.shape[0]
-    if float(np.trace(white)) <= 1.0 + _BOUND_TOL:
+    if float(white.trace()) <= 1.0 + _BOUND_TOL:  # the method np.trace calls, without its dispatch
         return cov  # P stays PSD under the update, and then max eigenvalue <= trace
     try:  # I - white positive definite means every eigenvalue is below 1
         np.linalg.cholesky((1.0 + _BOUND_TOL) * np.eye(n) - white)

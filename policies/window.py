@@ -6,10 +6,16 @@ median and a MAD over them on every frame. Kept in a ``deque`` and copied out wi
 four times the partition it does), those statistics were most of the companion's frame
 time. :class:`RollingWindow` keeps the samples contiguous in one array, so a window is a
 view, and :func:`median` is ``np.median`` through one ``np.partition``: the same value,
-bit for bit.
+bit for bit. :class:`RobustWindow` also keeps its samples sorted (a sample in or out is
+a bisection and a move of the list), so its median and MAD are read off in a few dozen
+steps (:func:`sorted_robust_location`) instead of two partitions of the whole window.
 """
 
 from __future__ import annotations
+
+import math
+from bisect import bisect_left, insort
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,6 +43,50 @@ def robust_location(d: Array, min_spread: float) -> tuple[float, float]:
     med = median(d)
     spread = 1.4826 * median(np.abs(d - med))
     return med, max(spread, min_spread)
+
+
+def _kth_deviation(s: Sequence[float], split: int, m: float, k: int) -> float:
+    """The ``k``-th smallest (from 0) of ``|x - m|`` over the sorted samples ``s``.
+
+    ``split`` is ``bisect_left(s, m)``: left of it the deviations ``m - x`` grow leftwards,
+    from it on ``x - m`` grow rightwards (``m - x`` is ``-(x - m)`` exactly, so each is the
+    ``abs(x - m)`` numpy computes). The two ascending runs are merged by bisecting on how
+    many of the ``k + 1`` smallest come from the left one.
+    """
+    n_left, n_right = split, len(s) - split
+    lo, hi = max(0, k + 1 - n_right), min(k + 1, n_left)
+    while lo <= hi:
+        i = (lo + hi) // 2  # taken from the left run; j = k + 1 - i from the right one
+        j = k + 1 - i
+        if i < n_left and j > 0 and s[split + j - 1] - m > m - s[split - 1 - i]:
+            lo = i + 1  # the right run's last taken exceeds the left run's next: take more left
+        elif i > 0 and j < n_right and m - s[split - i] > s[split + j] - m:
+            hi = i - 1  # the left run's last taken exceeds the right run's next: take fewer
+        else:
+            left = m - s[split - i] if i > 0 else -math.inf
+            right = s[split + j - 1] - m if j > 0 else -math.inf
+            return left if left > right else right
+    raise ValueError(f"no {k}-th deviation among {len(s)} samples (not sorted, or not finite)")
+
+
+def sorted_robust_location(s: Sequence[float], min_spread: float) -> tuple[float, float]:
+    """:func:`robust_location` of the samples whose sorted values are ``s``, bit for bit.
+
+    The median and the MAD are order statistics (of the samples, and of their absolute
+    deviations from the median), which do not depend on how they are found: the same
+    middle values, combined by the same formula, give the same floats.
+    """
+    n = len(s)
+    if n == 0:
+        raise ValueError("median of an empty window")
+    k = n // 2
+    med = s[k] if n % 2 else 0.5 * (s[k - 1] + s[k])
+    split = bisect_left(s, med)
+    if n % 2:
+        mad = _kth_deviation(s, split, med, k)
+    else:
+        mad = 0.5 * (_kth_deviation(s, split, med, k - 1) + _kth_deviation(s, split, med, k))
+    return med, max(1.4826 * mad, min_spread)
 
 
 class RollingWindow:
@@ -106,19 +156,23 @@ class RollingWindow:
 
 
 class RobustWindow:
-    """A window of scalar samples with its median and robust sigma (:func:`robust_location`),
+    """A window of finite scalar samples with its median and robust sigma (:func:`robust_location`),
     computed at most once per change of the window, however often they are asked for.
 
     The cable estimators gate each new distance on the window's statistics and then use
     the statistics of the window with it: while the window is unchanged between the two
-    (a rejected sample, or the next frame's gate), the second asks cost nothing.
+    (a rejected sample, or the next frame's gate), the second asks cost nothing. Beside
+    the samples in arrival order it keeps them sorted, from which the statistics are read
+    (:func:`sorted_robust_location`, the same floats as :func:`robust_location`).
     """
 
-    __slots__ = ("_stats", "min_spread", "window")
+    __slots__ = ("_maxlen", "_sorted", "_stats", "min_spread", "window")
 
     def __init__(self, maxlen: int, min_spread: float) -> None:
         self.window = RollingWindow(maxlen=maxlen)
+        self._maxlen = maxlen
         self.min_spread = min_spread
+        self._sorted: list[float] = []
         self._stats: tuple[float, float] | None = None
 
     def __len__(self) -> int:
@@ -135,16 +189,26 @@ class RobustWindow:
     def stats(self) -> tuple[float, float]:
         """Median and robust sigma of the samples now (the window must not be empty)."""
         if self._stats is None:
-            self._stats = robust_location(self.window.values, self.min_spread)
+            self._stats = sorted_robust_location(self._sorted, self.min_spread)
         return self._stats
 
     def append(self, x: float) -> None:
         """Add a sample (the oldest leaves when full)."""
-        self.window.append(x)
+        window = self.window
+        if len(window) >= self._maxlen:
+            self._unsort(window.values[:1].tolist())
+        window.append(x)
+        insort(self._sorted, float(window.values[-1]))  # the value as stored (float64)
         self._stats = None
 
     def drop_front(self, count: int) -> None:
         """Remove the ``count`` oldest samples."""
         if count > 0:
+            self._unsort(self.window.values[:count].tolist())
             self.window.drop_front(count)
             self._stats = None
+
+    def _unsort(self, leaving: list[float]) -> None:
+        s = self._sorted
+        for v in leaving:
+            del s[bisect_left(s, v)]

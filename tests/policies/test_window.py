@@ -9,7 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from policies.window import RobustWindow, RollingWindow, median, robust_location
+from policies.window import (
+    RobustWindow,
+    RollingWindow,
+    median,
+    robust_location,
+    sorted_robust_location,
+)
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 
@@ -85,3 +91,43 @@ def test_robust_window_statistics_follow_every_change(values: list[float], drop:
     if drop < len(w):
         w.drop_front(drop)
         assert w.stats() == robust_location(w.values, 1e-3)
+
+
+@given(
+    st.lists(
+        st.one_of(
+            st.tuples(st.just("add"), st.sampled_from([0.0, 0.25, 0.5, 0.5, 1.0, -0.5, 1e-9, 3.0])),
+            st.tuples(st.just("add"), st.floats(-10.0, 10.0)),
+            st.tuples(st.just("drop"), st.integers(0, 5)),
+        ),
+        max_size=300,
+    )
+)
+def test_robust_window_sorted_statistics_are_robust_location_bit_for_bit(
+    ops: list[tuple[str, float]],
+) -> None:
+    """Ties, a full window (the oldest leaves), drops: the sorted-list statistics stay equal
+    to the two partitions over the samples, float for float."""
+    w = RobustWindow(maxlen=9, min_spread=0.0)
+    for op, x in ops:
+        if op == "add":
+            w.append(x)
+        else:
+            w.drop_front(int(x))
+        if w:
+            assert w.stats() == robust_location(w.values, 0.0)
+
+
+def test_sorted_robust_location_matches_partitions_on_random_windows() -> None:
+    rng = np.random.default_rng(5)
+    for n in [*range(1, 40), 249, 250, 500, 1000]:
+        for _ in range(20):
+            a = rng.normal(0.5, 1e-3, n)
+            if n > 3:
+                a[rng.integers(0, n, n // 4)] = a[0]  # ties
+            assert sorted_robust_location(sorted(a.tolist()), 1e-6) == robust_location(a, 1e-6)
+
+
+def test_sorted_robust_location_of_nothing_is_an_error() -> None:
+    with pytest.raises(ValueError, match="empty"):
+        sorted_robust_location([], 0.0)
