@@ -259,6 +259,12 @@ def _settle_dwell_s(est: Estimate, p: SupervisorParams) -> float:
     return max(p.settle_dwell_s, 2.0 * math.pi * math.sqrt(l / p.g_m_s2))
 
 
+def _inside_box(pos: Array, lo: Array, hi: Array) -> bool:
+    """``np.all((pos >= lo) & (pos <= hi))`` of NED 3-vectors, on floats (NaN is outside)."""
+    (x, y, z), (x0, y0, z0), (x1, y1, z1) = pos.tolist(), lo.tolist(), hi.tolist()
+    return bool(x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1)
+
+
 def derive_event(
     s: SupervisorState, obs: Observation, p: SupervisorParams
 ) -> tuple[Event, AbortReason | None, str] | None:
@@ -305,7 +311,7 @@ def derive_event(
         if est.tilt_rad > p.tilt_breach_rad:
             return Event.ABORT, AbortReason.TILT_LIMIT, f"tilt {math.degrees(est.tilt_rad):.1f} deg"
         pos = est.drone_pos_ned_m
-        if not bool(np.all((pos >= p.fence_min_ned_m) & (pos <= p.fence_max_ned_m))):
+        if not _inside_box(pos, p.fence_min_ned_m, p.fence_max_ned_m):
             return Event.ABORT, AbortReason.GEOFENCE, f"drone at {np.round(pos, 3).tolist()}"
         if obs.link_up and not obs.in_offboard and since > 1.0:
             return Event.ABORT, AbortReason.LEFT_OFFBOARD, ""
