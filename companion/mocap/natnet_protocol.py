@@ -45,6 +45,7 @@ DATASET_SKELETON = 2
 
 _U16 = struct.Struct("<H")
 _I32 = struct.Struct("<i")
+_I32_PAIR = struct.Struct("<ii")
 _F64 = struct.Struct("<d")
 _U64 = struct.Struct("<Q")
 _RIGID_BODY = struct.Struct("<i3f4ffh")
@@ -257,6 +258,13 @@ def parse_model_def(payload: memoryview | bytes, version: Version) -> ModelDefs:
 
 def _section(r: _Reader, sized: bool, min_item: int, what: str) -> tuple[int, int | None]:
     """A section's count and, when ``sized`` (4.1+), the position its byte count says it ends at."""
+    pos = r.pos
+    if sized and pos + 8 <= r.size:  # both int32 at once when they fit (the checks below, in one)
+        n, size = _I32_PAIR.unpack_from(r.buf, pos)
+        if n >= 0 and n * (min_item or 1) <= r.size - pos - 4 and 0 <= size <= r.size - pos - 8:
+            r.pos = pos + 8
+            return n, pos + 8 + size
+    # one by one: the general path, and every malformed section with its own error
     n = r.count(min_item, what)
     if not sized:
         return n, None
