@@ -140,12 +140,12 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
         d = Daemon(cfg, run, PoliciesCable("geometric", np.zeros(3), 0.5), run_dir=work / "run",
                    latency_window=4 * n_frames)  # fmt: skip
 
-        marks: list[tuple[int, float]] = []  # (frames answered, wall clock), every 0.1 s
+        marks: list[tuple[int, float, float]] = []  # (frames answered, wall clock, CPU), every 0.1 s
 
         async def stop_when_done() -> None:
             while d.counters["frames"] < n_frames + 1:
                 await asyncio.sleep(0.1)
-                marks.append((d.counters["frames"], time.perf_counter()))
+                marks.append((d.counters["frames"], time.perf_counter(), time.process_time()))
             d.request_stop()
 
         watcher = asyncio.create_task(stop_when_done())
@@ -158,8 +158,12 @@ async def measure(n_frames: int, work: Path, separate_process: bool) -> dict[str
     # the loop's real-time factor from the 250th frame on (before it: the lockstep's first-peer wait)
     steady = [m for m in marks if m[0] >= 250]
     period_s = cfg.mocap.period_s
-    rtf = (steady[-1][0] - steady[0][0]) * period_s / (steady[-1][1] - steady[0][1]) if len(steady) > 1 else math.nan
-    return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d, "rtf": rtf}
+    rtf, cpu_us = math.nan, math.nan
+    if len(steady) > 1:
+        frames = steady[-1][0] - steady[0][0]
+        rtf = frames * period_s / (steady[-1][1] - steady[0][1])
+        cpu_us = (steady[-1][2] - steady[0][2]) / frames * 1e6  # this process: the daemon (and the vehicle, if here)
+    return {"lat": lat, "swing": swing, "source": source, "phases": phases, "daemon": d, "rtf": rtf, "cpu_us": cpu_us}
 
 
 def swing_pipeline(cfg: CompanionConfig, run: PolicyRunner, cable: CableSource) -> tuple[FlightPipeline, np.ndarray]:
@@ -253,9 +257,13 @@ def main() -> int:
         "rtf": round(inproc["rtf"], 2),  # type: ignore[call-overload]
         "rtf_what": "simulation seconds per wall second of the whole lockstep loop (vehicle and daemon "
         "in one event loop)",
+        "cpu_us_per_frame": round(inproc["cpu_us"], 1),  # type: ignore[call-overload]
+        "cpu_what": "process CPU per frame of that loop: the vehicle's and the daemon's",
         "separate_process": {
             **percentiles_ms(sep["lat"]),  # type: ignore[arg-type]
             "rtf": round(sep["rtf"], 2),  # type: ignore[call-overload]
+            "cpu_us_per_frame": round(sep["cpu_us"], 1),  # type: ignore[call-overload]
+            "cpu_what": "the daemon's process CPU per frame (its writer threads included)",
             "what": "the same with sitl-mock in its own process: sendto on loopback wakes the waiting "
             "vehicle, so the OS scheduler's context switch lands inside the window",
         },
