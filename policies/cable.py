@@ -220,8 +220,8 @@ class GeometricCableEstimator:
         if frame is not None:
             p, q, load = frame
             attach = attachment_point_ned(p, q, self.config.attach_offset_body_m)
-            dist = norm(load - attach)
-            if _is_outlier(self._d, dist, self.config.outlier_k, self.config.min_samples):
+            dist = norm(load - attach)  # inf only when the coordinates overflow: rejected
+            if not math.isfinite(dist) or _is_outlier(self._d, dist, self.config.outlier_k, self.config.min_samples):
                 self._frames.n_rejected += 1
             else:
                 self._t.append(t)
@@ -363,7 +363,7 @@ class DynamicCableEstimator:
             attach = attachment_point_ned(p, q, cfg.attach_offset_body_m)
             r = load - attach
             dist = norm(r)
-            if dist < 1e-3 or _is_outlier(self._dist, dist, cfg.outlier_k, _GATE_MIN_SAMPLES):
+            if dist < 1e-3 or not math.isfinite(dist) or _is_outlier(self._dist, dist, cfg.outlier_k, _GATE_MIN_SAMPLES):
                 self._frames.n_rejected += 1
             else:
                 self._dist.append(dist)

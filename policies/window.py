@@ -193,7 +193,9 @@ class RobustWindow:
         return self._stats
 
     def append(self, x: float) -> None:
-        """Add a sample (the oldest leaves when full)."""
+        """Add a finite sample (the oldest leaves when full); ValueError for NaN or inf."""
+        if not math.isfinite(x):
+            raise ValueError(f"a robust window takes finite samples, got {x!r}")
         window = self.window
         if len(window) >= self._maxlen:
             self._unsort(window.values[:1].tolist())

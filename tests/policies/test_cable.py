@@ -166,6 +166,19 @@ def test_geometric_bad_input():
     assert np.isfinite(est.update(0.016, np.zeros(3), HOVER_Q, [0.0, 0.0, 1.0]).length_m)
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # numpy's, as np.linalg.norm's
+@pytest.mark.parametrize("cls", [GeometricCableEstimator, DynamicCableEstimator])
+def test_a_distance_that_overflows_is_rejected_not_raised(cls):
+    """Finite coordinates whose distance overflows to inf (garbage from the wire) are counted
+    as rejected; the robust windows only ever hold finite samples."""
+    est = cls()
+    est.update(0.0, np.zeros(3), HOVER_Q, [0.0, 0.0, 1.0])
+    est.update(0.004, np.array([1e200, 0.0, 0.0]), HOVER_Q, [-1e200, 0.0, 1.0])
+    assert est.n_rejected == 1
+    est.update(0.008, np.zeros(3), HOVER_Q, [0.0, 0.0, 1.0])  # and it goes on
+    assert est.n_rejected == 1
+
+
 def test_estimate_is_a_frozen_record():
     e = CableEstimate(0.5, 1e-3, 0.9, True, 1.0, 10)
     assert [f.name for f in dataclasses.fields(e)] == [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -126,6 +127,15 @@ def test_sorted_robust_location_matches_partitions_on_random_windows() -> None:
             if n > 3:
                 a[rng.integers(0, n, n // 4)] = a[0]  # ties
             assert sorted_robust_location(sorted(a.tolist()), 1e-6) == robust_location(a, 1e-6)
+
+
+def test_robust_window_takes_finite_samples_only() -> None:
+    w = RobustWindow(maxlen=8, min_spread=0.0)
+    w.append(1.0)
+    for bad in (math.nan, math.inf, -math.inf):
+        with pytest.raises(ValueError, match="finite"):
+            w.append(bad)
+    assert len(w) == 1 and w.stats() == (1.0, 0.0)
 
 
 def test_sorted_robust_location_of_nothing_is_an_error() -> None:
