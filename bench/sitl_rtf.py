@@ -18,7 +18,8 @@ involved; on a loaded machine the wall figure mostly measures the other jobs):
   (their sum exceeds the wall time: the vehicle sends each frame before its physics
   step, so the client answers while the vehicle computes).
 
-Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 60]``.
+Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 60] [--repeat 3]``: the physics and the lockstep
+loop run ``--repeat`` times, the median reported with every run beside it (``*_runs``).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import asyncio
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -284,7 +286,10 @@ def main() -> None:
     ap.add_argument("--cable", type=float, default=0.5, help="cable length of the companion mission [m]")
     ap.add_argument("--seed", type=int, default=11, help="seed of the companion mission")
     ap.add_argument("--profile", type=Path, default=None, help="write a cProfile of the companion mission here")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of the physics and of the lockstep loop (their median is reported, "
+                    "every run beside it: the machine's speed drifts between runs)")
     args = ap.parse_args()
+    repeat = max(1, args.repeat)
     mission = asyncio.run(companion_mission(args.cable, args.seed, args.profile))
     if args.companion_only:
         print(json.dumps({"bench": "sitl_rtf", "companion": mission, "sitl_mock_modules": loaded_modes(),
@@ -292,25 +297,32 @@ def main() -> None:
                           "load_average_1min": round(os.getloadavg()[0], 2)}))
         return
     cfg = VehicleConfig.default()
-    phys, phys_cpu = physics_only(cfg, args.seconds)
-    alone, alone_cpu = physics_alone(cfg, args.seconds)
+    phys_runs = [physics_only(cfg, args.seconds) for _ in range(repeat)]
+    alone_runs = [physics_alone(cfg, args.seconds) for _ in range(repeat)]
+    phys, phys_cpu = (statistics.median(x) for x in zip(*phys_runs, strict=True))
+    alone, alone_cpu = (statistics.median(x) for x in zip(*alone_runs, strict=True))
     free, free_cpu = asyncio.run(vehicle_free_run(args.seconds))
     free_no_mocap, free_no_mocap_cpu = asyncio.run(vehicle_free_run(args.seconds, mocap=False))
-    loop = asyncio.run(lockstep_with_client(args.seconds))
+    loops = [asyncio.run(lockstep_with_client(args.seconds)) for _ in range(repeat)]
+    loop = sorted(loops, key=lambda r: r["rtf"])[(repeat - 1) // 2]  # the median run (the lower one of an even count)
     print(json.dumps({
         "bench": "sitl_rtf",
         "frame_rate_hz": cfg.mocap.rate_hz,
         "sim_seconds": args.seconds,
+        "runs": repeat,
         "physics_only_rtf": round(phys, 1),
+        "physics_only_rtf_runs": [round(r[0], 1) for r in phys_runs],
         "physics_only_cpu_rtf": round(phys_cpu, 1),
         "physics_only_target": 200.0,
         "physics_alone_rtf": round(alone, 1),
+        "physics_alone_rtf_runs": [round(r[0], 1) for r in alone_runs],
         "physics_alone_cpu_rtf": round(alone_cpu, 1),
         "vehicle_free_run_rtf": round(free, 1),
         "vehicle_free_run_cpu_rtf": round(free_cpu, 1),
         "vehicle_free_run_no_mocap_rtf": round(free_no_mocap, 1),
         "vehicle_free_run_no_mocap_cpu_rtf": round(free_no_mocap_cpu, 1),
         "lockstep_client_rtf": round(loop["rtf"], 1),
+        "lockstep_client_rtf_runs": [round(r["rtf"], 1) for r in loops],
         "lockstep_client_cpu_rtf": round(loop["cpu_rtf"], 1),
         "lockstep_client_target": 20.0,
         "lockstep_vehicle_cpu_us_per_frame": round(loop["vehicle_cpu_us_per_frame"], 1),
