@@ -192,6 +192,7 @@ async def lockstep_with_client(seconds: float) -> dict[str, float]:
             "vehicle_cpu_us_per_frame": vehicle_cpu_s / (frames - 50) * 1e6,
             "client_cpu_us_per_frame": client_cpu_s / (frames - 50) * 1e6,
             "answered": stats.answered,
+            "prompt_answers": stats.prompt_answers,
             "timeouts": stats.timeouts,
             "frames": frames,
             "flew_offboard": flown,
@@ -328,6 +329,7 @@ def main() -> None:
         "lockstep_vehicle_cpu_us_per_frame": round(loop["vehicle_cpu_us_per_frame"], 1),
         "lockstep_client_cpu_us_per_frame": round(loop["client_cpu_us_per_frame"], 1),
         "lockstep_frames_answered": loop["answered"],
+        "lockstep_prompt_answers": loop["prompt_answers"],  # already waiting when the frame was done
         "lockstep_timeouts": loop["timeouts"],
         "lockstep_flew_offboard": loop["flew_offboard"],
         "lockstep_altitude_m": round(loop["altitude_m"], 3),

@@ -14,7 +14,10 @@ with a seed. What differs is what paces the frames:
   ``time_boot_ms`` equal to the frame's timestamp. If the peer stays silent past
   the bound the vehicle *free-runs* (advances without waiting) until setpoints
   come back, so offboard-loss failsafes still fire quickly in simulation time.
-  ``free_run_max_rtf`` optionally caps the free-running speed. A frame that
+  ``free_run_max_rtf`` optionally caps the free-running speed. The peer usually
+  answers while the vehicle computes, so the vehicle first reads what is already
+  waiting on its socket; an answered frame goes on without a pass of the event
+  loop (at least one pass per :data:`MAX_FRAMES_UNYIELDED` frames). A frame that
   never reached the peer (lost by the emitter, mocap dropped, no client yet)
   is not waited for. Before frame 1 the vehicle waits (at most
   ``lockstep_first_timeout_s``; None: not at all) for its peer: a NatNet client
@@ -34,6 +37,10 @@ from enum import Enum
 
 _WATCHDOG_EARLY_S = 1e-6
 """The event loop may run a timer up to its clock resolution early: that close counts as due."""
+
+
+MAX_FRAMES_UNYIELDED = 8
+"""LOCKSTEP frames answered in a row without a pass of the event loop (see :meth:`Pacer.after_frame`)."""
 
 
 class ClockMode(Enum):
@@ -76,12 +83,21 @@ class ClockStats:
     is_free_running: bool
     unanswerable: int = 0
     """LOCKSTEP frames that never reached the peer (lost, dropped, no client): not waited for."""
+    prompt_answers: int = 0
+    """LOCKSTEP answers already waiting when their frame was done (read at once, no event-loop pass)."""
 
 
 class Pacer:
-    """Paces frames per the :class:`ClockConfig`; ``wall()`` is a monotonic clock [s]."""
+    """Paces frames per the :class:`ClockConfig`; ``wall()`` is a monotonic clock [s].
 
-    def __init__(self, cfg: ClockConfig, wall: Callable[[], float]) -> None:
+    ``receive_pending()``, if given, handles the datagrams already waiting
+    without waiting for more (:meth:`sitl_mock.mavlink_io.MavlinkEndpoint.receive_pending`);
+    LOCKSTEP calls it after each frame, see :meth:`after_frame`.
+    """
+
+    def __init__(
+        self, cfg: ClockConfig, wall: Callable[[], float], receive_pending: Callable[[], object] | None = None
+    ) -> None:
         self.cfg = cfg
         self._wall = wall
         self._anchor_wall_s: float | None = None
@@ -97,13 +113,16 @@ class Pacer:
         self.free_run_frames = 0
         self.overruns = 0
         self.unanswerable = 0
+        self.prompt_answers = 0
         self.is_free_running = False
+        self._receive_pending = receive_pending
+        self._unyielded = 0
 
     def stats(self) -> ClockStats:
         """A snapshot of the counters."""
         return ClockStats(
             self.frames, self.answered, self.timeouts, self.free_run_frames, self.overruns, self.is_free_running,
-            self.unanswerable,
+            self.unanswerable, self.prompt_answers,
         )
 
     def frame_sent(self) -> None:
@@ -201,7 +220,11 @@ class Pacer:
         """Wait as the mode says before the frame after ``sim_s`` is computed.
 
         In LOCKSTEP, ``expects_answer`` False (the frame never reached the peer)
-        advances at once, without counting a timeout or leaving lockstep.
+        advances at once, without counting a timeout or leaving lockstep. An
+        answer already waiting on the socket is read at once (``receive_pending``):
+        the frame then goes on without a pass of the event loop, except every
+        :data:`MAX_FRAMES_UNYIELDED` frames, so the other sockets and tasks are
+        served; otherwise the wait is the event loop's (bounded).
         """
         self.frames += 1
         mode = self.cfg.mode
@@ -216,10 +239,18 @@ class Pacer:
             await asyncio.sleep(0)
             return
         if not self.is_free_running:
+            if not self._answered and self._receive_pending is not None:
+                self._receive_pending()  # the answer is usually waiting already
+                if self._answered:
+                    self.prompt_answers += 1
             if self._answered:
                 self.answered += 1
-                await asyncio.sleep(0)
+                self._unyielded += 1
+                if self._unyielded >= MAX_FRAMES_UNYIELDED:
+                    self._unyielded = 0
+                    await asyncio.sleep(0)
                 return
+            self._unyielded = 0  # the wait below is a pass of the event loop
             if await self._wait_answer(self.cfg.lockstep_timeout_s):
                 self.answered += 1
                 return

@@ -6,7 +6,9 @@ packed frames out. Like PX4 SITL, the vehicle binds one UDP port (default
 127.0.0.1:14580) and sends to a configured peer (default 127.0.0.1:14540, the
 offboard API port) and to whoever last sent to it. Decoding is pymavlink's
 ``MAVLink.parse_buffer`` with robust parsing (one parser per peer address),
-inside :class:`asyncio.DatagramProtocol` callbacks: nothing blocks. Garbage
+inside :class:`asyncio.DatagramProtocol` callbacks, or in
+:meth:`MavlinkEndpoint.receive_pending` for datagrams already waiting (the
+lockstep clock's fast path): nothing blocks. Garbage
 bytes, bad CRCs and undecodable frames are counted and dropped, never raised.
 The link's faults (down, loss, corruption, delay on the simulation clock) are
 applied in both directions by a :class:`~sitl_mock.faults.LinkFaultInjector`.
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import socket
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
@@ -76,6 +79,7 @@ def setup_signing(mav: mavlink.MAVLink, key: bytes, timestamp: int, accept_unsig
 
 _V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header + CRC
 _SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+_MAX_DATAGRAM = 65536  # above any UDP payload
 
 
 def parse_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Any]:
@@ -128,6 +132,7 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         self._faults = faults
         self._now_s = now_s
         self._transport: asyncio.DatagramTransport | None = None
+        self._sock: socket.socket | None = None
         self.mav = mavlink.MAVLink(None, srcSystem=cfg.system_id, srcComponent=cfg.component_id)
         if cfg.signing_key is not None:
             setup_signing(self.mav, cfg.signing_key, cfg.signing_timestamp, cfg.accept_unsigned)
@@ -151,9 +156,19 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
     ) -> MavlinkEndpoint:
         """Bind the UDP socket and return the running endpoint."""
         loop = asyncio.get_running_loop()
-        _, proto = await loop.create_datagram_endpoint(
-            lambda: cls(cfg, on_message, log, faults, now_s), local_addr=(cfg.host, cfg.bind_port)
-        )
+        # the endpoint binds its own socket and keeps it, for receive_pending
+        family, kind, proto_no, _, local = (
+            await loop.getaddrinfo(cfg.host, cfg.bind_port, type=socket.SOCK_DGRAM, proto=socket.IPPROTO_UDP)
+        )[0]
+        sock = socket.socket(family, kind, proto_no)
+        try:
+            sock.setblocking(False)
+            sock.bind(local)
+            _, proto = await loop.create_datagram_endpoint(lambda: cls(cfg, on_message, log, faults, now_s), sock=sock)
+        except BaseException:
+            sock.close()
+            raise
+        proto._sock = sock
         return proto
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
@@ -169,6 +184,7 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         if self._transport is not None:
             self._transport.close()
             self._transport = None
+        self._sock = None
 
     # ------------------------------------------------------------------ receive
 
@@ -177,6 +193,31 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         admitted = self._faults.admit(bytes(data))
         if admitted is not None:
             self._decode(admitted, addr)
+
+    def receive_pending(self, limit: int = 64) -> int:
+        """Handle the datagrams already waiting on the socket, at most ``limit``, without waiting.
+
+        Each goes through :meth:`datagram_received`, as when the event loop reads
+        it: the same faults, counters and callbacks. The lockstep clock calls this
+        after a frame, when the peer has usually answered already, so an answered
+        frame needs no pass of the event loop. Returns how many were read; 0 once
+        closed. A socket error is counted (``link.socket_error``) and ends the read.
+        """
+        n = 0
+        sock = self._sock
+        if sock is None or self._transport is None:
+            return 0
+        while n < limit:
+            try:
+                data, addr = sock.recvfrom(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:
+                self.error_received(exc)
+                break
+            n += 1
+            self.datagram_received(data, addr)
+        return n
 
     def _parser_for(self, addr: Address) -> mavlink.MAVLink:
         parser = self._parsers.get(addr)

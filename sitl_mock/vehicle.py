@@ -153,10 +153,10 @@ class MockVehicle:
 
     async def _open(self) -> None:
         loop = asyncio.get_running_loop()
-        self._pacer = Pacer(self.options.clock, loop.time)
         self._endpoint = await MavlinkEndpoint.open(
             self.options.mavlink, self.server.handle, self.events, self._link_faults, lambda: self.sim_time_s
         )
+        self._pacer = Pacer(self.options.clock, loop.time, self._endpoint.receive_pending)
         self._endpoint.on_arrival = self._on_arrival
         self.server.endpoint = self._endpoint
         try:

@@ -131,3 +131,120 @@ async def test_realtime_pacing_on_an_injected_wall_clock(monkeypatch: pytest.Mon
     assert pacer.overruns == 1 and sleeps[-1] == 0
     await pacer.after_frame(0.020)
     assert sleeps[-1] == pytest.approx(0.002)
+
+
+# --------------------------------------------------------------------------- answers already waiting
+
+
+def _setpoint_bytes(mav: mavlink.MAVLink, time_boot_ms: int) -> bytes:
+    return bytes(mavlink.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0b1101_1111_1000, 0.0, 0.0, -1.0,
+        0, 0, 0, 0, 0, 0, 0, 0).pack(mav))  # fmt: skip
+
+
+async def test_receive_pending_handles_waiting_datagrams_as_the_event_loop_does() -> None:
+    import socket
+
+    from sitl_mock.events import EventLog
+    from sitl_mock.faults import LinkFaultInjector
+    from sitl_mock.mavlink_io import MavlinkConfig, MavlinkEndpoint
+
+    log = EventLog()
+    delivered: list[str] = []
+    arrived: list[str] = []
+    endpoint = await MavlinkEndpoint.open(
+        MavlinkConfig(bind_port=0, target_port=None), lambda m, a: delivered.append(m.get_type()), log,
+        LinkFaultInjector(np.random.default_rng(0)), lambda: 0.0,
+    )
+    endpoint.on_arrival = lambda m: arrived.append(m.get_type())
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    heartbeat = bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+        peer.bind(("127.0.0.1", 0))
+        try:
+            assert endpoint.receive_pending() == 0  # nothing waiting: returns at once
+            # sent without yielding to the event loop: all three wait in the socket
+            for data in (heartbeat, b"\xfd\x09garbage", _setpoint_bytes(mav, 4)):
+                peer.sendto(data, endpoint.local_address)
+            assert endpoint.receive_pending(limit=1) == 1
+            assert endpoint.receive_pending() == 2
+            assert endpoint.receive_pending() == 0
+            assert delivered == arrived == ["HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED"]
+            assert log.counters["rx.datagrams"] == 3 and log.counters["rx.garbage"] == 1
+            assert log.counters["rx.messages"] == 2
+            assert endpoint.last_peer == peer.getsockname()
+            peer.sendto(heartbeat, endpoint.local_address)
+        finally:
+            endpoint.close()
+    assert endpoint.receive_pending() == 0  # closed: nothing read, nothing raised
+    assert delivered == ["HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED"]
+
+
+async def test_pacer_takes_a_waiting_answer_without_a_loop_pass_but_yields_every_few_frames() -> None:
+    from sitl_mock.clock import MAX_FRAMES_UNYIELDED, Pacer
+
+    loop = asyncio.get_running_loop()
+    waiting = [True]
+
+    def receive_pending() -> None:
+        if waiting[0]:
+            pacer.setpoint_arrived()
+
+    pacer = Pacer(ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=5.0), loop.time, receive_pending)
+    passes = [0]
+
+    async def ticker() -> None:  # counts the passes of the event loop the pacer allows
+        while True:
+            passes[0] += 1
+            await asyncio.sleep(0)
+
+    task = asyncio.create_task(ticker())
+    await asyncio.sleep(0)
+    passes[0] = 0
+    try:
+        for k in range(1, 2 * MAX_FRAMES_UNYIELDED + 1):
+            pacer.frame_sent()
+            await pacer.after_frame(k * 0.004)
+            assert passes[0] == k // MAX_FRAMES_UNYIELDED  # one pass per MAX_FRAMES_UNYIELDED answered frames
+        assert pacer.stats().prompt_answers == pacer.stats().answered == 2 * MAX_FRAMES_UNYIELDED
+
+        waiting[0] = False  # not there yet: the event loop's bounded wait delivers it
+        pacer.frame_sent()
+        loop.call_soon(pacer.setpoint_arrived)
+        await pacer.after_frame(0.1)
+        stats = pacer.stats()
+        assert stats.answered == 2 * MAX_FRAMES_UNYIELDED + 1 and stats.prompt_answers == 2 * MAX_FRAMES_UNYIELDED
+        assert stats.timeouts == 0 and not stats.is_free_running
+    finally:
+        task.cancel()
+
+
+async def test_vehicle_reads_an_answer_sent_while_it_computes() -> None:
+    """A peer that answers before the vehicle's frame is done (as a fast process does) is read at once.
+
+    The frame listener answers every frame synchronously from a plain UDP socket
+    (mocap off: every frame waits for a setpoint), so each answer is on the
+    socket when the frame ends: every frame is a prompt answer, deterministically.
+    """
+    import socket
+
+    last = 200
+    opts = VehicleOptions.ephemeral(
+        ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=10.0, lockstep_first_timeout_s=10.0)
+    )
+    opts = dataclasses.replace(opts, mocap=dataclasses.replace(opts.mocap, enabled=False))
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+        async with MockVehicle.start(opts) as v:
+            def answer(frame: int, _state: object) -> None:
+                if frame < last:
+                    peer.sendto(_setpoint_bytes(mav, frame * 4), v.mavlink_address)
+
+            v.add_frame_listener(answer)
+            peer.sendto(_setpoint_bytes(mav, 0), v.mavlink_address)  # the first peer's first setpoint
+            assert await v.wait_until(lambda v: v.frame >= last, 20.0)  # the test runs between frames
+            stats = v.clock_stats
+            assert v.frame == last  # waiting (bounded) for the answer frame `last` never gets
+            assert stats.answered == stats.prompt_answers == last - 1 and stats.timeouts == 0
+            assert v.events.counters["setpoint.accepted"] == last and v.events.counters["setpoint.rejected"] == 0
+            assert v.events.counters["setpoint.stale"] == 0
