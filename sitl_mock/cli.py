@@ -161,6 +161,7 @@ def summary(v: MockVehicle) -> dict[str, Any]:
             "free_run_frames": stats.free_run_frames,
             "overruns": stats.overruns,
             "unanswerable": stats.unanswerable,
+            "prompt_answers": stats.prompt_answers,
         },
     }
 

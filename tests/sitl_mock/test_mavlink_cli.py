@@ -39,6 +39,7 @@ def test_process_runs_and_reports(tmp_path: pytest.TempPathFactory) -> None:
     assert summary["event"] == "summary" and summary["sim_time_s"] >= 2.0
     # no NatNet client: frames reach nobody, so the lockstep clock has nothing to wait for
     assert summary["clock"]["timeouts"] == 0 and summary["clock"]["unanswerable"] == summary["frames"]
+    assert summary["clock"]["prompt_answers"] == summary["clock"]["answered"] == 0
     assert json.loads(out_json.read_text())["frames"] == summary["frames"]  # type: ignore[attr-defined]
 
 
