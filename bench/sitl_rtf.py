@@ -16,7 +16,10 @@ involved; on a loaded machine the wall figure mostly measures the other jobs):
   one SET_POSITION_TARGET_LOCAL_NED, flying a hover in OFFBOARD (target >= 20x);
   its CPU figure counts the vehicle's and the client's CPU time over the same frames
   (their sum exceeds the wall time: the vehicle sends each frame before its physics
-  step, so the client answers while the vehicle computes).
+  step, so the client answers while the vehicle computes);
+  ``lockstep_prompt_answers`` the frames whose answer was already waiting when the
+  vehicle was done with them (read at once, no event-loop pass: when nearly all are,
+  the vehicle's CPU per frame is the loop's bound).
 
 Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 60] [--repeat 3]``: the physics and the lockstep
 loop run ``--repeat`` times, the median reported with every run beside it (``*_runs``).
