@@ -110,6 +110,24 @@ def parse_datagram(parser: mavlink.MAVLink, data: bytes) -> list[Any]:
     return parser.parse_buffer(data) or []
 
 
+async def _bound_socket(loop: asyncio.AbstractEventLoop, host: str, port: int) -> socket.socket:
+    """A non-blocking UDP socket bound to the first of ``host``'s addresses that binds (as asyncio binds)."""
+    error: OSError | None = None
+    for family, kind, proto, _, local in await loop.getaddrinfo(
+        host, port, type=socket.SOCK_DGRAM, proto=socket.IPPROTO_UDP
+    ):
+        sock = socket.socket(family, kind, proto)
+        try:
+            sock.setblocking(False)
+            sock.bind(local)
+        except OSError as exc:
+            sock.close()
+            error = exc
+            continue
+        return sock
+    raise error if error is not None else OSError(f"no address to bind for {host!r}")
+
+
 class MavlinkEndpoint(asyncio.DatagramProtocol):
     """The vehicle's UDP MAVLink endpoint; see the module docstring.
 
@@ -156,14 +174,8 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
     ) -> MavlinkEndpoint:
         """Bind the UDP socket and return the running endpoint."""
         loop = asyncio.get_running_loop()
-        # the endpoint binds its own socket and keeps it, for receive_pending
-        family, kind, proto_no, _, local = (
-            await loop.getaddrinfo(cfg.host, cfg.bind_port, type=socket.SOCK_DGRAM, proto=socket.IPPROTO_UDP)
-        )[0]
-        sock = socket.socket(family, kind, proto_no)
+        sock = await _bound_socket(loop, cfg.host, cfg.bind_port)  # kept, for receive_pending
         try:
-            sock.setblocking(False)
-            sock.bind(local)
             _, proto = await loop.create_datagram_endpoint(lambda: cls(cfg, on_message, log, faults, now_s), sock=sock)
         except BaseException:
             sock.close()
@@ -201,7 +213,8 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         it: the same faults, counters and callbacks. The lockstep clock calls this
         after a frame, when the peer has usually answered already, so an answered
         frame needs no pass of the event loop. Returns how many were read; 0 once
-        closed. A socket error is counted (``link.socket_error``) and ends the read.
+        closed. A socket error is counted (``link.socket_error``) and ends the read;
+        an error in the handling of a datagram is counted (``rx.handler_error``).
         """
         n = 0
         sock = self._sock
@@ -216,7 +229,11 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
                 self.error_received(exc)
                 break
             n += 1
-            self.datagram_received(data, addr)
+            try:
+                self.datagram_received(data, addr)
+            except Exception as exc:  # counted, as the event loop would log it: the simulation goes on
+                self._log.count("rx.handler_error")
+                self._log.count(f"rx.handler_error.{type(exc).__name__}")
         return n
 
     def _parser_for(self, addr: Address) -> mavlink.MAVLink:

@@ -173,11 +173,36 @@ async def test_receive_pending_handles_waiting_datagrams_as_the_event_loop_does(
             assert log.counters["rx.datagrams"] == 3 and log.counters["rx.garbage"] == 1
             assert log.counters["rx.messages"] == 2
             assert endpoint.last_peer == peer.getsockname()
+
+            def broken(_msg: object) -> None:
+                raise ZeroDivisionError
+
+            endpoint.on_arrival = broken  # a bug in the handling: counted, the read goes on
+            peer.sendto(heartbeat, endpoint.local_address)
+            peer.sendto(heartbeat, endpoint.local_address)
+            assert endpoint.receive_pending() == 2
+            assert log.counters["rx.handler_error"] == log.counters["rx.handler_error.ZeroDivisionError"] == 2
             peer.sendto(heartbeat, endpoint.local_address)
         finally:
             endpoint.close()
     assert endpoint.receive_pending() == 0  # closed: nothing read, nothing raised
     assert delivered == ["HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED"]
+
+
+async def test_the_endpoint_binds_a_host_name() -> None:
+    from sitl_mock.events import EventLog
+    from sitl_mock.faults import LinkFaultInjector
+    from sitl_mock.mavlink_io import MavlinkConfig, MavlinkEndpoint
+
+    endpoint = await MavlinkEndpoint.open(
+        MavlinkConfig(host="localhost", bind_port=0, target_port=None), lambda m, a: None, EventLog(),
+        LinkFaultInjector(np.random.default_rng(0)), lambda: 0.0,
+    )
+    try:
+        assert endpoint.local_address is not None and endpoint.local_address[0] in ("127.0.0.1", "::1")
+        assert endpoint.local_address[1] > 0
+    finally:
+        endpoint.close()
 
 
 async def test_pacer_takes_a_waiting_answer_without_a_loop_pass_but_yields_every_few_frames() -> None:
