@@ -232,8 +232,7 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
             try:
                 self.datagram_received(data, addr)
             except Exception as exc:  # counted, as the event loop would log it: the simulation goes on
-                self._log.count("rx.handler_error")
-                self._log.count(f"rx.handler_error.{type(exc).__name__}")
+                self._count_handler_error(exc)
         return n
 
     def _parser_for(self, addr: Address) -> mavlink.MAVLink:
@@ -287,8 +286,11 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         try:
             self._on_message(msg, addr)
         except Exception as exc:  # a handler bug must not kill the link: count it
-            self._log.count("rx.handler_error")
-            self._log.count(f"rx.handler_error.{type(exc).__name__}")
+            self._count_handler_error(exc)
+
+    def _count_handler_error(self, exc: Exception) -> None:
+        self._log.count("rx.handler_error")
+        self._log.count(f"rx.handler_error.{type(exc).__name__}")
 
     def release_delayed(self) -> None:
         """Deliver received messages and send datagrams whose injected delay has elapsed."""
