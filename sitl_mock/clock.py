@@ -90,13 +90,17 @@ class ClockStats:
 class Pacer:
     """Paces frames per the :class:`ClockConfig`; ``wall()`` is a monotonic clock [s].
 
-    ``receive_pending()``, if given, handles the datagrams already waiting
-    without waiting for more (:meth:`sitl_mock.mavlink_io.MavlinkEndpoint.receive_pending`);
-    LOCKSTEP calls it after each frame, see :meth:`after_frame`.
+    ``receive_pending(until)``, if given, handles the datagrams already waiting
+    without waiting for more, and stops once ``until()`` holds
+    (:meth:`sitl_mock.mavlink_io.MavlinkEndpoint.receive_pending`); LOCKSTEP calls it
+    after each frame with "the frame is answered", see :meth:`after_frame`.
     """
 
     def __init__(
-        self, cfg: ClockConfig, wall: Callable[[], float], receive_pending: Callable[[], object] | None = None
+        self,
+        cfg: ClockConfig,
+        wall: Callable[[], float],
+        receive_pending: Callable[[Callable[[], bool]], object] | None = None,
     ) -> None:
         self.cfg = cfg
         self._wall = wall
@@ -128,6 +132,9 @@ class Pacer:
     def frame_sent(self) -> None:
         """Frame ``k`` went out: from now on only a newer setpoint answers it."""
         self._answered = False
+
+    def _is_answered(self) -> bool:
+        return self._answered
 
     def setpoint_arrived(self) -> None:
         """A setpoint arrived (the lockstep answer; ends free-running).
@@ -240,7 +247,7 @@ class Pacer:
             return
         if not self.is_free_running:
             if not self._answered and self._receive_pending is not None:
-                self._receive_pending()  # the answer is usually waiting already
+                self._receive_pending(self._is_answered)  # the answer is usually waiting already
                 if self._answered:
                     self.prompt_answers += 1
             if self._answered:

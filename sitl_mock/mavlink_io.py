@@ -206,15 +206,19 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
         if admitted is not None:
             self._decode(admitted, addr)
 
-    def receive_pending(self, limit: int = 64) -> int:
+    def receive_pending(self, until: Callable[[], bool] | None = None, limit: int = 64) -> int:
         """Handle the datagrams already waiting on the socket, at most ``limit``, without waiting.
 
         Each goes through :meth:`datagram_received`, as when the event loop reads
         it: the same faults, counters and callbacks. The lockstep clock calls this
         after a frame, when the peer has usually answered already, so an answered
-        frame needs no pass of the event loop. Returns how many were read; 0 once
-        closed. A socket error is counted (``link.socket_error``) and ends the read;
-        an error in the handling of a datagram is counted (``rx.handler_error``).
+        frame needs no pass of the event loop. ``until()``, checked after each
+        datagram, ends the read once true: the clock stops at its answer, and what
+        came after it stays queued, in order, for the next read (this spares the
+        ``recvfrom`` that would only find the socket empty). Returns how many were
+        read; 0 once closed. A socket error is counted (``link.socket_error``) and
+        ends the read; an error in the handling of a datagram is counted
+        (``rx.handler_error``).
         """
         n = 0
         sock = self._sock
@@ -233,6 +237,8 @@ class MavlinkEndpoint(asyncio.DatagramProtocol):
                 self.datagram_received(data, addr)
             except Exception as exc:  # counted, as the event loop would log it: the simulation goes on
                 self._count_handler_error(exc)
+            if until is not None and until():
+                break
         return n
 
     def _parser_for(self, addr: Address) -> mavlink.MAVLink:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import os
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -189,6 +190,42 @@ async def test_receive_pending_handles_waiting_datagrams_as_the_event_loop_does(
     assert delivered == ["HEARTBEAT", "SET_POSITION_TARGET_LOCAL_NED"]
 
 
+async def test_receive_pending_stops_at_the_answer_and_leaves_the_rest_queued_in_order() -> None:
+    import socket
+
+    from sitl_mock.events import EventLog
+    from sitl_mock.faults import LinkFaultInjector
+    from sitl_mock.mavlink_io import MavlinkConfig, MavlinkEndpoint
+
+    log = EventLog()
+    delivered: list[tuple[str, int]] = []
+    endpoint = await MavlinkEndpoint.open(
+        MavlinkConfig(bind_port=0, target_port=None),
+        lambda m, a: delivered.append((m.get_type(), getattr(m, "time_boot_ms", -1))), log,
+        LinkFaultInjector(np.random.default_rng(0)), lambda: 0.0,
+    )
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    heartbeat = bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav))
+
+    def answered() -> bool:
+        return any(kind == "SET_POSITION_TARGET_LOCAL_NED" for kind, _ in delivered)
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+        peer.bind(("127.0.0.1", 0))
+        try:
+            for data in (heartbeat, _setpoint_bytes(mav, 4), heartbeat, _setpoint_bytes(mav, 8)):
+                peer.sendto(data, endpoint.local_address)
+            assert endpoint.receive_pending(answered) == 2  # read up to the answer, not past it
+            assert delivered == [("HEARTBEAT", -1), ("SET_POSITION_TARGET_LOCAL_NED", 4)]
+            delivered.clear()
+            assert endpoint.receive_pending(answered) == 2  # the next read starts where it stopped
+            assert delivered == [("HEARTBEAT", -1), ("SET_POSITION_TARGET_LOCAL_NED", 8)]
+            assert endpoint.receive_pending(answered) == 0
+            assert log.counters["rx.datagrams"] == 4
+        finally:
+            endpoint.close()
+
+
 async def test_the_endpoint_binds_a_host_name() -> None:
     from sitl_mock.events import EventLog
     from sitl_mock.faults import LinkFaultInjector
@@ -211,9 +248,10 @@ async def test_pacer_takes_a_waiting_answer_without_a_loop_pass_but_yields_every
     loop = asyncio.get_running_loop()
     waiting = [True]
 
-    def receive_pending() -> None:
+    def receive_pending(until: Callable[[], bool]) -> None:
         if waiting[0]:
             pacer.setpoint_arrived()
+        assert until() == waiting[0]  # the pacer's stop: "this frame is answered"
 
     pacer = Pacer(ClockConfig(mode=ClockMode.LOCKSTEP, lockstep_timeout_s=5.0), loop.time, receive_pending)
     passes = [0]
