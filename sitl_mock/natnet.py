@@ -329,7 +329,6 @@ class FrameSource:
         self._normals12 = np.empty(12)
         self._uniforms3 = np.empty(3)
         self._layouts: dict[tuple[Version, bool, bool, bool], _FrameLayout] = {}
-        self._body_ids = tuple(b.desc.body_id for b in self._bodies)
 
     @property
     def descriptions(self) -> tuple[RigidBodyDescription, ...]:
@@ -376,8 +375,9 @@ class FrameSource:
         """``encode_frame(self.frame(...), version)`` without the intermediate objects; None if lost.
 
         The same draws and counters as :meth:`frame`, the same bytes: the frame's
-        layout (which bodies are valid, how many markers) picks a precompiled
-        :class:`struct.Struct` (cached) and one ``pack`` writes the packet.
+        layout (which bodies are valid, how many markers) picks the packet's constant
+        bytes (:class:`_FrameLayout`, cached); one ``pack`` of the frame's floats and one
+        join put the variable ones between them.
         """
         poses = (drone.pos_ned_m, drone.q_wxyz, load.pos_ned_m, load.q_wxyz)
         return self._packet(frame_number, timestamp_s, poses, version)
@@ -434,55 +434,44 @@ class FrameSource:
         if sample is None:
             return None
         sampled_t, seen = sample
-        c = self.cfg
-        omit = c.dropout_omits_body
-        key = (version, seen[0][0], seen[1][0], omit)
+        key = (version, seen[0][0], seen[1][0], self.cfg.dropout_omits_body)
         layout = self._layouts.get(key)
         if layout is None:
-            layout = self._layouts[key] = _FrameLayout.build(self._bodies, key, version)
-        # the struct's fields in order; list.extend and append of whole tuples (no starred
-        # tuple displays, no += of a tuple: each cost a generic iteration under mypyc)
-        args: list[int | float | bytes] = [NAT_FRAMEOFDATA, layout.payload_bytes, frame_number % 0x80000000]
-        args.extend(layout.marker_sets_head)
-        heads = layout.marker_set_heads
-        for j in range(2):  # drone, load (index loops: a zip is a generic call under mypyc)
-            valid, _pos, _q, pts = seen[j]
-            args.extend(heads[j])
-            if valid:
-                for p in pts:
-                    args.extend(p)
-        args.extend(layout.rigid_bodies_head)
-        noise = c.noise_pos_m
-        body_ids = self._body_ids
-        for j in range(2):
-            body_id = body_ids[j]
-            valid, pos, q_xyzw, _pts = seen[j]
-            if valid:
-                args.append(body_id)
-                args.extend(pos)
-                args.extend(q_xyzw)
-                args.append(noise)
-                args.append(1)
-            elif not omit:
-                args.extend((body_id, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0))
-        args.extend(layout.labeled_markers_head)
-        for j in range(2):
-            valid, _pos, _q, pts = seen[j]
-            if valid:
-                base_id = body_ids[j] << 16
-                for i in range(len(pts)):  # member ids from 1
-                    args.append(base_id | (i + 1))
-                    args.extend(pts[i])
-                    args.extend((MARKER_SIZE_M, _MARKER_PARAMS, noise))
+            layout = self._layouts[key] = _FrameLayout.build(self._bodies, key, version, self.cfg.noise_pos_m)
+        # the frame's floats in the layout's order: the tracked bodies' marker points, then
+        # their positions and quaternions (constant indices: mypyc reads its tuples in place)
+        d_valid, d_pos, d_q, d_pts = seen[0]
+        l_valid, l_pos, l_q, l_pts = seen[1]
+        vals: list[float] = []
+        if d_valid:
+            for p in d_pts:
+                vals.extend(p)
+        if l_valid:
+            for p in l_pts:
+                vals.extend(p)
+        if d_valid:
+            vals.extend(d_pos)
+            vals.extend(d_q)
+        if l_valid:
+            vals.extend(l_pos)
+            vals.extend(l_q)
+        raw = layout.floats.pack(*vals)  # float32 as struct packs them (OverflowError beyond its range)
         mid_ticks = _ticks(sampled_t)
-        args.extend(layout.trailer_head)
-        args.extend((0, 0, sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s)))
         if layout.v41:
             secs = int(sampled_t)
-            args.extend((secs & 0xFFFFFFFF, int((sampled_t - secs) * 4294967296.0) & 0xFFFFFFFF, 0, 0))  # 2**32
+            frac = int((sampled_t - secs) * 4294967296.0) & 0xFFFFFFFF  # 2**32
+            suffix = _SUFFIX_41.pack(sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s), secs & 0xFFFFFFFF, frac)
         else:
-            args.extend((0, 0))
-        return layout.struct.pack(*args)
+            suffix = _SUFFIX.pack(sampled_t, mid_ticks, mid_ticks, _ticks(timestamp_s))
+        chunks = layout.chunks
+        parts: list[bytes] = [chunks[0], _FRAME_NUMBER.pack(frame_number % 0x80000000)]
+        for i, (src, size) in enumerate(layout.runs):
+            parts.append(chunks[i + 1])
+            parts.append(raw[src : src + size])
+        parts.append(chunks[-2])
+        parts.append(suffix)
+        parts.append(chunks[-1])
+        return b"".join(parts)
 
     def _sample(self, timestamp_s: float) -> tuple[float, tuple[_Seen, _Seen]] | None:
         """Latency, noise, freezing, lost frames and dropouts for one frame (the rng draws).
@@ -563,62 +552,94 @@ _UNSEEN: _Seen = (False, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), ())
 _MARKER_PARAMS: Final = 0x08
 
 
+_FRAME_NUMBER: Final = struct.Struct("<i")
+_FRAME_NUMBER_OFFSET: Final = 4  # after the packet header
+_SUFFIX: Final = struct.Struct("<dQQQ")  # timestamp, then mid-exposure, data-received, transmit ticks
+_SUFFIX_41: Final = struct.Struct("<dQQQII")  # ... and 4.1's precision timestamp (seconds, fraction)
+_POINT_BYTES: Final = 12  # 3f
+_RIGID_BODY_BYTES: Final = 38  # i3f4ffh
+_LABELED_MARKER_BYTES: Final = 26  # i3ffhf
+
+
 @dataclass(frozen=True, slots=True)
 class _FrameLayout:
-    """A precompiled NAT_FRAMEOFDATA for one layout: the struct and its constant fields.
+    """A NAT_FRAMEOFDATA of one layout as constant chunks, and where a frame's bytes go between them.
 
-    The layout is (version, drone tracked, load tracked, dropped bodies omitted);
-    the byte layout is :func:`encode_frame`'s, section by section.
+    The layout is (version, drone tracked, load tracked, dropped bodies omitted).
+    The constant bytes are those of :func:`encode_frame`'s packet of that layout with
+    every pose zero (the encoder's own bytes), cut into ``chunks`` around the
+    variable fields: the frame number (after ``chunks[0]``), the float runs (after
+    ``chunks[i + 1]`` the ``runs[i]``: offset and length in the frame's packed
+    ``floats``, which are the tracked bodies' marker points, then their positions
+    and quaternions; the labeled markers take the marker points a second time) and
+    the timing suffix (between the last two chunks, after the timecode and sub-frame).
     """
 
-    struct: struct.Struct
-    payload_bytes: int
-    marker_sets_head: tuple[int, ...]
-    marker_set_heads: tuple[tuple[bytes | int, ...], ...]
-    rigid_bodies_head: tuple[int, ...]
-    labeled_markers_head: tuple[int, ...]
-    trailer_head: tuple[int, ...]
+    chunks: tuple[bytes, ...]
+    floats: struct.Struct
+    runs: tuple[tuple[int, int], ...]
     v41: bool
 
     @staticmethod
-    def build(bodies: Sequence[_Body], key: tuple[Version, bool, bool, bool], version: Version) -> _FrameLayout:
+    def build(
+        bodies: Sequence[_Body], key: tuple[Version, bool, bool, bool], version: Version, noise_m: float
+    ) -> _FrameLayout:
         _, drone_valid, load_valid, omit = key
         v41 = _v41(version)
-        empty = "ii" if v41 else "i"
-        zeros: tuple[int, ...] = (0, 0) if v41 else (0,)
-
-        def head(count: int, fmt: str) -> tuple[str, tuple[int, ...]]:
-            size = struct.calcsize("<" + fmt)
-            return (empty, (count, size) if v41 else (count,))
-
-        n_pts = [len(b.offsets_frd) if valid else 0 for b, valid in zip(bodies, (drone_valid, load_valid), strict=True)]
-        names = [_cstr(b.desc.name) for b in bodies]
-        set_fmts = [f"{len(name)}si" + "3f" * n for name, n in zip(names, n_pts, strict=True)]
-        ms_fmt = "".join(set_fmts)
-        n_bodies = sum(1 for valid in (drone_valid, load_valid) if valid or not omit)
-        rb_fmt = "i3f4ffh" * n_bodies
-        n_markers = sum(n_pts)
-        lm_fmt = "i3ffhf" * n_markers
-        ms_head_fmt, ms_head = head(len(bodies), ms_fmt)
-        rb_head_fmt, rb_head = head(n_bodies, rb_fmt)
-        lm_head_fmt, lm_head = head(n_markers, lm_fmt)
-        payload = (
-            "i" + ms_head_fmt + ms_fmt + empty  # frame number, marker sets, legacy markers
-            + rb_head_fmt + rb_fmt + empty + (empty if v41 else "")  # rigid bodies, skeletons, (assets)
-            + lm_head_fmt + lm_fmt + empty + empty  # labeled markers, force plates, devices
-            + "IIdQQQ" + ("II" if v41 else "") + "hi"
-        )  # fmt: skip
-        # the empty sections' zero counts (and sizes) are constants: folded into the heads
-        return _FrameLayout(
-            struct=struct.Struct("<HH" + payload),
-            payload_bytes=struct.calcsize("<" + payload),
-            marker_sets_head=ms_head,
-            marker_set_heads=tuple((name, n) for name, n in zip(names, n_pts, strict=True)),
-            rigid_bodies_head=zeros + rb_head,
-            labeled_markers_head=zeros + (zeros if v41 else ()) + lm_head,
-            trailer_head=zeros + zeros,  # force plates, devices
-            v41=v41,
+        tracked = (drone_valid, load_valid)
+        zero: Vec3 = (0.0, 0.0, 0.0)
+        marker_sets: list[tuple[str, tuple[Vec3, ...]]] = []
+        rigid_bodies: list[RigidBodySample] = []
+        labeled: list[MarkerSample] = []
+        for body, ok in zip(bodies, tracked, strict=True):
+            marker_sets.append((body.desc.name, tuple(zero for _ in body.offsets_frd) if ok else ()))
+            if ok:
+                rigid_bodies.append(RigidBodySample(body.desc.body_id, zero, (0.0, 0.0, 0.0, 0.0), noise_m, True))
+                labeled.extend(
+                    MarkerSample((body.desc.body_id << 16) | (i + 1), zero, params=_MARKER_PARAMS, residual_m=noise_m)
+                    for i in range(len(body.offsets_frd))
+                )
+            elif not omit:
+                rigid_bodies.append(RigidBodySample(body.desc.body_id, zero, (0.0, 0.0, 0.0, 1.0), 0.0, False))
+        template = encode_frame(
+            MocapFrame(0, tuple(marker_sets), tuple(rigid_bodies), tuple(labeled), 0.0, 0, 0, 0), version
         )
+        # walk encode_frame's layout: where each variable float lands
+        head = 8 if v41 else 4  # a section's count (and, from 4.1, its size in bytes)
+        runs: list[tuple[int, int, int]] = []
+        at = _FRAME_NUMBER_OFFSET + 4 + head  # past the frame number and the marker sets' head
+        src = 0
+        for body, ok in zip(bodies, tracked, strict=True):
+            at += len(_cstr(body.desc.name)) + 4  # the set's name and point count
+            if ok:
+                size = _POINT_BYTES * len(body.offsets_frd)
+                runs.append((at, src, size))
+                at += size
+                src += size
+        point_bytes = src
+        at += head + head  # the legacy markers (empty), the rigid bodies' head
+        for ok in tracked:
+            if ok:
+                runs.append((at + 4, src, 28))  # after the id: position and quaternion, 7f
+                src += 28
+            if ok or not omit:
+                at += _RIGID_BODY_BYTES
+        at += head + (head if v41 else 0) + head  # skeletons, (assets), the labeled markers' head
+        for offset in range(0, point_bytes, _POINT_BYTES):
+            runs.append((at + 4, offset, _POINT_BYTES))  # after the id
+            at += _LABELED_MARKER_BYTES
+        at += head + head  # force plates, devices
+        suffix_offset = at + 8  # past the timecode and the sub-frame
+        suffix = _SUFFIX_41 if v41 else _SUFFIX
+        if suffix_offset + suffix.size + 6 != len(template):  # then params (h) and end of data (i)
+            raise AssertionError(f"NatNet frame layout {key}: suffix at {suffix_offset}, packet of {len(template)} bytes")
+        cuts = [_FRAME_NUMBER_OFFSET, _FRAME_NUMBER_OFFSET + 4]
+        for dst, _src, size in runs:
+            cuts += [dst, dst + size]
+        cuts += [suffix_offset, suffix_offset + suffix.size]
+        bounds = [0, *cuts, len(template)]
+        chunks = tuple(template[bounds[i] : bounds[i + 1]] for i in range(0, len(bounds), 2))
+        return _FrameLayout(chunks, struct.Struct(f"<{src // 4}f"), tuple((r[1], r[2]) for r in runs), v41)
 
 
 def _add(a: Vec3, b: Vec3) -> Vec3:

@@ -1,4 +1,4 @@
-"""FrameSource.packet (the emitter's precompiled-struct path) is encode_frame(FrameSource.frame(...)).
+"""FrameSource.packet (the emitter's template path) is encode_frame(FrameSource.frame(...)).
 
 Two sources with the same seed see the same poses: one builds MocapFrame
 objects and encodes them, the other packs directly. Every version, with
@@ -9,6 +9,7 @@ tracker, must give the same bytes, the same lost frames and the same counters.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -110,3 +111,22 @@ def test_a_frame_sent_ahead_of_its_state_is_the_same_frame(variant: int) -> None
         assert sent_ahead == 299  # all but the first, which has nothing earlier to show
     else:
         assert sent_ahead == 0  # without latency a frame shows its own state: it cannot go first
+
+
+@pytest.mark.parametrize("version", [(3, 0), (4, 1)])
+def test_a_pose_beyond_float32_raises_as_the_encoder_does(version: tuple[int, int]) -> None:
+    mocap = dataclasses.replace(_CFG.mocap, noise_pos_m=0.0, noise_att_rad=0.0, latency_s=0.0)
+    offsets = _CFG.load.marker_offsets_frd_m
+    objects = FrameSource(mocap, offsets, np.random.default_rng(0))
+    packed = FrameSource(mocap, offsets, np.random.default_rng(0))
+    far = Pose((1e39, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    frame = objects.frame(1, 0.0, far, far)
+    assert frame is not None
+    with pytest.raises(OverflowError):
+        encode_frame(frame, version)
+    with pytest.raises(OverflowError):
+        packed.packet(1, 0.0, far, far, version)
+    odd = Pose((math.inf, 0.0, math.nan), (1.0, 0.0, 0.0, 0.0))  # not finite: packed as they are
+    frame = objects.frame(2, 0.004, odd, odd)
+    assert frame is not None
+    assert packed.packet(2, 0.004, odd, odd, version) == encode_frame(frame, version)
