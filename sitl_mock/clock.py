@@ -16,8 +16,9 @@ with a seed. What differs is what paces the frames:
   come back, so offboard-loss failsafes still fire quickly in simulation time.
   ``free_run_max_rtf`` optionally caps the free-running speed. The peer usually
   answers while the vehicle computes, so the vehicle first reads what is already
-  waiting on its socket; an answered frame goes on without a pass of the event
-  loop (at least one pass per :data:`MAX_FRAMES_UNYIELDED` frames). A frame that
+  waiting on its socket, up to the answer; an answered frame goes on without a
+  pass of the event loop (at least one pass per :data:`MAX_FRAMES_UNYIELDED`
+  frames). A frame that
   never reached the peer (lost by the emitter, mocap dropped, no client yet)
   is not waited for. Before frame 1 the vehicle waits (at most
   ``lockstep_first_timeout_s``; None: not at all) for its peer: a NatNet client
