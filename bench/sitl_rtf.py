@@ -19,7 +19,15 @@ involved; on a loaded machine the wall figure mostly measures the other jobs):
   step, so the client answers while the vehicle computes);
   ``lockstep_prompt_answers`` the frames whose answer was already waiting when the
   vehicle was done with them (read at once, no event-loop pass: when nearly all are,
-  the vehicle's CPU per frame is the loop's bound).
+  the vehicle's CPU per frame is the loop's bound);
+* ``companion_mission``: a whole ``ci_smoke`` mission flown by the real companion
+  daemon (:class:`companion.daemon.Daemon`) in lockstep, in one event loop with the
+  vehicle, per phase. That is the daemon's speed more than the mock's: a lockstep loop
+  goes as fast as its slower side, and the daemon spends about 600 µs of CPU on a
+  frame (its answer, then the cable estimators and the logs; ``bench/companion_frame.py``),
+  which alone holds such a loop near 6x whatever the mock does. So the mock's target of
+  20x "with a companion in the loop" is measured with a companion that answers at
+  once: ``lockstep_client_rtf``.
 
 Usage: ``.venv/bin/python bench/sitl_rtf.py [--seconds 60] [--repeat 3]``: the physics and the lockstep
 loop run ``--repeat`` times, the median reported with every run beside it (``*_runs``).
@@ -337,7 +345,6 @@ def main() -> None:
         "lockstep_flew_offboard": loop["flew_offboard"],
         "lockstep_altitude_m": round(loop["altitude_m"], 3),
         "companion_mission": mission,
-        "companion_target": 20.0,
         "sitl_mock_modules": loaded_modes(),  # compiled (mypyc) or python
         "cpus": os.cpu_count(),
         "load_average_1min": round(os.getloadavg()[0], 2),
