@@ -18,12 +18,11 @@ with a seed. What differs is what paces the frames:
   answers while the vehicle computes, so the vehicle first reads what is already
   waiting on its socket, up to the answer; an answered frame goes on without a
   pass of the event loop (at least one pass per :data:`MAX_FRAMES_UNYIELDED`
-  frames). A frame that
-  never reached the peer (lost by the emitter, mocap dropped, no client yet)
-  is not waited for. Before frame 1 the vehicle waits (at most
-  ``lockstep_first_timeout_s``; None: not at all) for its peer: a NatNet client
-  connecting (or, with mocap off, a first setpoint), so a run repeats exactly
-  from its first frame.
+  frames). A frame that never reached the peer (lost by the emitter, mocap
+  dropped, no client yet) is not waited for. Before frame 1 the vehicle waits
+  (at most ``lockstep_first_timeout_s``; None: not at all) for its peer: a
+  NatNet client connecting (or, with mocap off, a first setpoint), so a run
+  repeats exactly from its first frame.
 * ``STEPPED``: the caller advances the simulation (``MockVehicle.step``); used by
   tests and the physics-only benchmark.
 """

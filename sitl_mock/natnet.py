@@ -557,6 +557,7 @@ _FRAME_NUMBER_OFFSET: Final = 4  # after the packet header
 _SUFFIX: Final = struct.Struct("<dQQQ")  # timestamp, then mid-exposure, data-received, transmit ticks
 _SUFFIX_41: Final = struct.Struct("<dQQQII")  # ... and 4.1's precision timestamp (seconds, fraction)
 _POINT_BYTES: Final = 12  # 3f
+_POSE_BYTES: Final = 28  # 3f position, 4f quaternion
 _RIGID_BODY_BYTES: Final = 38  # i3f4ffh
 _LABELED_MARKER_BYTES: Final = 26  # i3ffhf
 
@@ -620,8 +621,8 @@ class _FrameLayout:
         at += head + head  # the legacy markers (empty), the rigid bodies' head
         for ok in tracked:
             if ok:
-                runs.append((at + 4, src, 28))  # after the id: position and quaternion, 7f
-                src += 28
+                runs.append((at + 4, src, _POSE_BYTES))  # after the id
+                src += _POSE_BYTES
             if ok or not omit:
                 at += _RIGID_BODY_BYTES
         at += head + (head if v41 else 0) + head  # skeletons, (assets), the labeled markers' head
