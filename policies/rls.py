@@ -188,17 +188,31 @@ def rls_update(state: RlsState, phi: ArrayLike, y: float, forgetting: float) -> 
     ``phi`` is the regressor (n,), ``y`` the measured scalar output. Returns the
     new state; ``state`` is not modified. Raises :class:`ValueError` for a
     non-finite or mis-shaped input or a forgetting factor outside (0, 1].
+    A one-parameter estimator (the cable's ``1/l``) takes :func:`_update_scalar`,
+    the same operations on floats, and falls back to the matrix form wherever the
+    two could part (a covariance at its bound, a non-finite result).
     """
     lam = _check_forgetting(forgetting)
     n = state.n_params
     ph = _finite_array("phi", phi, (n,))
-    y_arr = np.asarray(y, dtype=np.float64)
-    if y_arr.size != 1:
-        raise ValueError(f"y must be a scalar, got shape {y_arr.shape}")
-    yv = float(y_arr.reshape(()))
+    if isinstance(y, float):  # a float or a numpy float64 (the usual output): no array needed
+        yv = float(y)
+    else:
+        y_arr = np.asarray(y, dtype=np.float64)
+        if y_arr.size != 1:
+            raise ValueError(f"y must be a scalar, got shape {y_arr.shape}")
+        yv = float(y_arr.reshape(()))
     if not math.isfinite(yv):
         raise ValueError(f"y must be finite, got {y!r}")
+    if n == 1:
+        scalar = _update_scalar(state, float(ph[0]), yv, lam)
+        if scalar is not None:
+            return scalar
+    return _update_matrix(state, ph, yv, lam)
 
+
+def _update_matrix(state: RlsState, ph: Array, yv: float, lam: float) -> RlsState:
+    """:func:`rls_update` on validated inputs, in matrix form (any ``n``)."""
     p = state.cov
     p_phi = p @ ph
     denom = lam + float(ph @ p_phi)
@@ -215,6 +229,38 @@ def rls_update(state: RlsState, phi: ArrayLike, y: float, forgetting: float) -> 
     return RlsState(
         theta=_seal(theta),
         cov=_seal(cov) if cov is not state.cov else cov,
+        cov_max_chol=state.cov_max_chol,
+        cov_max_whiten=state.cov_max_whiten,
+        n_updates=state.n_updates + 1,
+        last_error=error,
+    )
+
+
+def _update_scalar(state: RlsState, ph: float, yv: float, lam: float) -> RlsState | None:
+    """:func:`_update_matrix` for ``n = 1`` on floats, bit for bit; None where it would differ.
+
+    Each (1, 1) matrix product there is one product of floats, each sum one sum, so the
+    floats below are its arrays' elements. Its covariance clamp returns the matrix
+    unchanged when the whitened covariance is at most ``1 + _BOUND_TOL`` (the trace test);
+    above that (its eigendecomposition) and for a non-finite result this returns None,
+    and the matrix form decides (and raises) as ever.
+    """
+    p = float(state.cov[0, 0])
+    p_phi = p * ph
+    denom = lam + ph * p_phi
+    gain = p_phi / denom
+    error = yv - ph * float(state.theta[0])
+    theta = float(state.theta[0]) + gain * error
+    cov = (p - p_phi * (p_phi / denom)) / lam
+    cov = 0.5 * (cov + cov)
+    whiten = float(state.cov_max_whiten[0, 0])
+    white = (whiten * cov) * whiten
+    white = 0.5 * (white + white)
+    if not (white <= 1.0 + _BOUND_TOL and math.isfinite(theta) and math.isfinite(cov)):
+        return None
+    return RlsState(
+        theta=_seal(np.array([theta])),
+        cov=_seal(np.array([[cov]])),
         cov_max_chol=state.cov_max_chol,
         cov_max_whiten=state.cov_max_whiten,
         n_updates=state.n_updates + 1,

@@ -173,3 +173,63 @@ def test_state_is_immutable_and_update_is_pure():
     assert Rls([0.0], [1.0], forgetting=0.9).forgetting == 0.9
     with pytest.raises(ValueError, match="forgetting"):
         Rls([0.0], [1.0], forgetting=1.5)
+
+
+def _same_state(a: RlsState, b: RlsState) -> bool:
+    return (
+        a.theta.tobytes() == b.theta.tobytes()
+        and a.cov.tobytes() == b.cov.tobytes()
+        and a.n_updates == b.n_updates
+        and np.float64(a.last_error).tobytes() == np.float64(b.last_error).tobytes()
+        and not a.theta.flags.writeable
+        and not a.cov.flags.writeable
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    lam=st.sampled_from([1.0, 0.999, 0.99, 0.9]),
+    prior=st.floats(1e-6, 1e6),
+    scale=st.floats(1e-6, 1e3),
+)
+def test_the_one_parameter_path_is_the_matrix_form_bit_for_bit(seed, lam, prior, scale):
+    """n = 1 takes the float path; it must give the matrix form's floats exactly, also while
+    the covariance bound clamps (regressors near zero let P grow by 1/lambda per update)."""
+    assert _run_both(seed, lam, prior, scale) >= 0
+
+
+def _run_both(seed: int, lam: float, prior: float, scale: float) -> int:
+    """200 updates by both paths, compared after each; returns how many ended at the bound."""
+    from policies.rls import _update_matrix
+
+    rng = np.random.default_rng(seed)
+    fast = slow = rls_init([rng.normal()], [prior])
+    clamped = 0
+    for k in range(200):
+        phi = float(rng.normal(0.0, scale)) if k % 3 else float(rng.normal(0.0, 1e-9))
+        y = float(rng.normal(0.0, 2.0 * scale))
+        fast = rls_update(fast, [phi], y, lam)
+        slow = _update_matrix(slow, np.array([phi]), y, lam)
+        assert _same_state(fast, slow), f"update {k}"
+        clamped += bool(fast.cov[0, 0] == fast.cov_max[0, 0])
+    return clamped
+
+
+def test_the_one_parameter_path_falls_back_at_the_covariance_bound():
+    # regressors of 1e-6 barely shrink P, forgetting 0.9 grows it: the bound clamps it
+    assert _run_both(seed=3, lam=0.9, prior=1.0, scale=1e-6) > 100
+
+
+def test_the_one_parameter_path_raises_as_the_matrix_form_does():
+    state = rls_init([1.0], [1.0])
+    huge = rls_init([1.0], [1e300])
+    with pytest.warns(RuntimeWarning), pytest.raises(ValueError, match="overflowed"):
+        rls_update(huge, [1e-100], 1e250, 0.5)  # the gain times the error: inf
+    with pytest.raises(ValueError, match="phi must be finite"):
+        rls_update(state, [float("nan")], 1.0, 0.99)
+    with pytest.raises(ValueError, match="y must be finite"):
+        rls_update(state, [1.0], float("inf"), 0.99)
+    with pytest.raises(ValueError, match="y must be a scalar"):
+        rls_update(state, [1.0], np.array([1.0, 2.0]), 0.99)
+    assert rls_update(state, [1.0], np.float64(2.0), 0.99).n_updates == 1
