@@ -246,11 +246,12 @@ def _update_scalar(state: RlsState, ph: float, yv: float, lam: float) -> RlsStat
     and the matrix form decides (and raises) as ever.
     """
     p = float(state.cov[0, 0])
+    theta0 = float(state.theta[0])
     p_phi = p * ph
     denom = lam + ph * p_phi
     gain = p_phi / denom
-    error = yv - ph * float(state.theta[0])
-    theta = float(state.theta[0]) + gain * error
+    error = yv - ph * theta0
+    theta = theta0 + gain * error
     cov = (p - p_phi * (p_phi / denom)) / lam
     cov = 0.5 * (cov + cov)
     whiten = float(state.cov_max_whiten[0, 0])

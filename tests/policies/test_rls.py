@@ -196,7 +196,7 @@ def _same_state(a: RlsState, b: RlsState) -> bool:
 def test_the_one_parameter_path_is_the_matrix_form_bit_for_bit(seed, lam, prior, scale):
     """n = 1 takes the float path; it must give the matrix form's floats exactly, also while
     the covariance bound clamps (regressors near zero let P grow by 1/lambda per update)."""
-    assert _run_both(seed, lam, prior, scale) >= 0
+    _run_both(seed, lam, prior, scale)  # asserts after every update
 
 
 def _run_both(seed: int, lam: float, prior: float, scale: float) -> int:
